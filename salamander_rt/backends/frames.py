@@ -1,0 +1,40 @@
+"""Data that crosses the backend boundary: what is measured and what is commanded.
+
+Every vector is in joint-table order (``calibration/robot.toml``, ``RobotConfig.joint_names``).
+
+=======================  =========  =====================================================
+field                    unit       meaning
+=======================  =========  =====================================================
+``position_rad``         rad        present position, calibrated (sign, zero offset)
+``velocity_rad_s``       rad/s      present speed
+``load_estimate``        1          present load as a signed fraction of the servo's
+                                    maximum torque, −1…1 — an *estimate* from motor
+                                    current/PWM, not a torque sensor
+``stale``                bool       no fresh reply for this joint in this read
+=======================  =========  =====================================================
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+@dataclass(frozen=True)
+class SensorFrame:
+    """One read of every servo; ``stamp_s`` is the clock time at which the read completed."""
+
+    stamp_s: float
+    position_rad: NDArray[np.float64]
+    velocity_rad_s: NDArray[np.float64]
+    load_estimate: NDArray[np.float64]
+    stale: NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class JointCommand:
+    """Goal positions (rad) for every joint, after safety; the backend sends them as one batch per bus."""
+
+    position_rad: NDArray[np.float64]

@@ -1,0 +1,36 @@
+"""Backends by name, imported lazily so that a missing optional dependency only matters when used."""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from salamander_rt.backends.base import Backend
+from salamander_rt.config import Calibration
+from salamander_rt.errors import BackendError
+
+BACKENDS: dict[str, str] = {
+    "sim": "salamander_rt.backends.sim:SimBackend",
+}
+"""name → ``module:Class``."""
+
+
+def available_backends() -> tuple[str, ...]:
+    return tuple(BACKENDS)
+
+
+def create_backend(name: str, calibration: Calibration, **options: Any) -> Backend:
+    """Instantiate the named backend; an unknown name lists the available ones."""
+    try:
+        target = BACKENDS[name]
+    except KeyError:
+        raise BackendError(f"unknown backend {name!r}; available: {', '.join(BACKENDS)}") from None
+    module_name, _, class_name = target.partition(":")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise BackendError(
+            f"backend {name!r} needs {exc.name!r}, which is not installed; run `pip install salamander-rt`"
+        ) from exc
+    cls: type[Backend] = getattr(module, class_name)
+    return cls(calibration, **options)

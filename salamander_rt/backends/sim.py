@@ -1,0 +1,91 @@
+"""The in-process ``sim`` backend: the MuJoCo twin in lock-step with the control loop.
+
+Each :meth:`write` hands the goals (quantized to servo ticks) to the twin's servo models and
+advances physics by exactly one control period; :meth:`read` returns the state as the servos would
+report it (position in ticks, speed in 0.111 rpm units, load in 0.1 % units). Time is the twin's
+simulated time, so the loop can run as fast as the CPU allows (``SimClock``) or paced by the wall
+clock (``--realtime``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from salamander_rt.backends.base import Backend
+from salamander_rt.backends.frames import JointCommand, SensorFrame
+from salamander_rt.config import Calibration
+from salamander_rt.mocap.base import MocapPose, MocapSource
+from salamander_rt.servos.specs import LOAD_FRACTION_PER_UNIT, SPEED_RAD_S_PER_UNIT
+from salamander_rt.servos.units import quantize_rad
+from salamander_rt.sim.twin import Twin, substeps_per_period
+
+
+class SimTorsoSource(MocapSource):
+    """The twin's true torso pose, captured at the current simulated time."""
+
+    def __init__(self, twin: Twin, body: str = "torso") -> None:
+        self.twin = twin
+        self.body = body
+
+    def latest(self) -> MocapPose:
+        position, quaternion = self.twin.torso_pose()
+        return MocapPose(self.body, self.twin.time_s, position, quaternion)
+
+
+class SimBackend(Backend):
+    """The twin as a backend.
+
+    ``spine_locked`` gives the rigid 8-joint configuration; ``seed`` draws the initial joint angles
+    uniformly within ``±initial_noise_rad`` of the rest pose (deterministic for a given seed).
+    """
+
+    name = "sim"
+    supports_lockstep = True
+
+    def __init__(
+        self, calibration: Calibration, *, spine_locked: bool = False, seed: int = 0, initial_noise_rad: float = 0.02
+    ) -> None:
+        super().__init__(calibration)
+        self.twin = Twin(calibration)
+        self.substeps = substeps_per_period(calibration.robot.control_period_s, self.twin.timestep_s)
+        joints = calibration.robot.joints
+        self._sign = np.array([j.sign for j in joints], dtype=np.float64)
+        self._offset = np.array([j.zero_offset_rad for j in joints])
+        self._rest = np.array([j.rest_rad for j in joints])
+        self._stall = self.twin.stall_torques_nm()
+        self.spine_locked = spine_locked
+        self._mocap = SimTorsoSource(self.twin)
+        self._rng = np.random.default_rng(seed)
+        self.initial_noise_rad = initial_noise_rad
+
+    def _open(self) -> None:
+        noise = self._rng.uniform(-self.initial_noise_rad, self.initial_noise_rad, size=self._rest.shape)
+        if self.spine_locked:
+            noise[self.joint_names.index("spine")] = 0.0
+        self.twin.reset(self._rest + noise)
+        self.twin.set_spine_locked(self.spine_locked)
+        self.twin.set_torque_enabled(False)
+
+    def _enable_torque(self) -> None:
+        self.twin.set_goal(self.twin.joint_positions_rad())
+        self.twin.set_torque_enabled(True)
+
+    def _read(self) -> SensorFrame:
+        twin = self.twin
+        position = quantize_rad(twin.joint_positions_rad(), self._sign, self._offset)
+        velocity = np.round(twin.joint_velocities_rad_s() / SPEED_RAD_S_PER_UNIT) * SPEED_RAD_S_PER_UNIT
+        load = np.round(twin.servo_torques_nm() / self._stall / LOAD_FRACTION_PER_UNIT) * LOAD_FRACTION_PER_UNIT
+        return SensorFrame(twin.time_s, position, velocity, np.clip(load, -1.0, 1.0), np.zeros(len(position), dtype=bool))
+
+    def _write(self, command: JointCommand) -> None:
+        self.twin.set_goal(quantize_rad(command.position_rad, self._sign, self._offset))
+        self.twin.step(self.substeps)
+
+    def _disable_torque(self) -> None:
+        self.twin.set_torque_enabled(False)
+
+    def _close(self) -> None:
+        pass
+
+    def mocap(self) -> MocapSource:
+        return self._mocap

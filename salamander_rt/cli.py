@@ -1,0 +1,111 @@
+"""``salamander-rt`` command line: the only module that prints."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from salamander_rt import __version__
+from salamander_rt.config import Calibration, load_calibration
+from salamander_rt.errors import SalamanderError
+
+log = logging.getLogger("salamander_rt")
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be greater than 0")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="salamander-rt", description="Control host for the salamander robot and its MuJoCo twin.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="walk for a while and print the paper's metrics")
+    run.add_argument("--backend", default="sim", help="robot backend (default: sim, the in-process twin)")
+    run.add_argument("--spine", default="off", help="spine controller: off (8-joint, spine held straight) or sine")
+    run.add_argument("--duration", type=_positive_float, default=24.0, metavar="S", help="walking time in s (default 24)")
+    run.add_argument("--realtime", action="store_true", help="pace the loop by the wall clock")
+    run.add_argument("--config", type=Path, default=None, metavar="PATH", help="calibration folder or robot.toml (default calibration/)")
+    run.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the twin's initial-state perturbation (default 0)")
+    run.add_argument("--json", type=Path, default=None, metavar="PATH", help="also write the metrics as JSON")
+    return parser
+
+
+def _print_joint_table(calibration: Calibration) -> None:
+    robot = calibration.robot
+    print(f"{robot.name}: {len(robot.joints)} joints at {robot.control_rate_hz:g} Hz")
+    print(f"  {'joint':<16}{'servo':<8}{'bus':<8}{'id':>3}{'sign':>5}{'min rad':>9}{'max rad':>9}{'rest':>7}")
+    for j in robot.joints:
+        print(f"  {j.name:<16}{j.servo.name:<8}{j.bus:<8}{j.servo_id:>3}{j.sign:>5}{j.min_rad:>9.3f}{j.max_rad:>9.3f}{j.rest_rad:>7.3f}")
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from salamander_rt.backends.registry import create_backend
+    from salamander_rt.control.spine import make_spine_controller
+    from salamander_rt.eval.walk import run_walk
+
+    calibration = load_calibration(args.config)
+    spine = make_spine_controller(args.spine, calibration.robot)
+    options: dict[str, object] = {}
+    if args.backend == "sim":
+        options = {"spine_locked": spine.locks_spine, "seed": args.seed}
+    backend = create_backend(args.backend, calibration, **options)
+    _print_joint_table(calibration)
+    print(f"walking {args.duration:g} s on {args.backend} (spine {args.spine}{', real time' if args.realtime else ''}) ...", flush=True)
+    result = run_walk(calibration, backend, spine, args.duration, realtime=args.realtime)
+    _print_result(result.as_dict())
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result.as_dict(), indent=2) + "\n", encoding="utf-8")
+    return 0
+
+
+def _print_result(values: dict[str, object]) -> None:
+    def show(label: str, key: str, scale: float = 1.0, unit: str = "", fmt: str = ".2f") -> None:
+        value = values.get(key)
+        text = "n/a" if value is None else f"{float(value) * scale:{fmt}} {unit}".rstrip()  # type: ignore[arg-type]
+        print(f"  {label:<22}{text}")
+
+    print("result:")
+    show("forward displacement", "forward_displacement_m", 100, "cm", ".1f")
+    show("mean forward speed", "mean_speed_m_s", 100, "cm/s")
+    show("heading change", "heading_change_deg", 1, "deg", ".1f")
+    show("MDB", "mdb_m", 1, "m", ".3f")
+    show("DY", "dy_m", 1, "m", ".3f")
+    reached = values.get("reached_goal")
+    print(f"  {'time to goal':<22}{values['time_to_goal_s']:.2f} s" if reached else f"  {'time to goal':<22}not reached")
+    print(f"  {'ticks / overruns':<22}{values['ticks']} / {values['overruns']}")
+    show("sim time", "sim_time_s", 1, "s")
+    show("wall time", "wall_time_s", 1, "s", ".3f")
+
+
+COMMANDS = {"run": _cmd_run}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        return COMMANDS[args.command](args)
+    except SalamanderError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("interrupted; torque is off", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

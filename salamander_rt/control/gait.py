@@ -1,0 +1,106 @@
+"""Hildebrand gait timing as a pure function of the gait phase.
+
+The gait phase ``phase ∈ [0, 1)`` runs at ``frequency_hz``. Each leg has its own phase
+``ψ = (phase - offset_leg) mod 1``; its footfall (touch-down) is at ``ψ = 0``, it is in stance for
+``ψ < duty_factor`` and in swing for the rest of the cycle. Symmetric lateral-sequence walk
+(Hildebrand 1965): the fore foot lands ``phase_offset`` of a cycle after the ipsilateral hind foot and
+the two sides are half a cycle apart, so with the defaults the footfalls are LH → LF → RH → RF, a
+quarter cycle apart.
+
+Trajectories (amplitudes ``A_p``, ``A_e``, bias ``b``, stance elevation ``e0``):
+
+- stance (``s = ψ / β``): protraction ``b + A_p (1 - 2 s)`` — a constant-speed sweep back;
+  elevation ``e0`` (foot down).
+- swing (``s = (ψ - β) / (1 - β)``): protraction ``b - A_p cos(π s)`` — a smooth return forward;
+  elevation ``e0 + A_e sin(π s)`` — lift and set down.
+
+Output vector of :func:`leg_targets` (rad), in this order:
+
+=====  ==================  ====  ==========================================
+index  name                unit  meaning
+=====  ==================  ====  ==========================================
+0      ``LF_protraction``  rad   left fore, + = foot forward
+1      ``LF_elevation``    rad   left fore, + = foot up
+2      ``RF_protraction``  rad   right fore
+3      ``RF_elevation``    rad   right fore
+4      ``LH_protraction``  rad   left hind
+5      ``LH_elevation``    rad   left hind
+6      ``RH_protraction``  rad   right hind
+7      ``RH_elevation``    rad   right hind
+=====  ==================  ====  ==========================================
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from salamander_rt.config import LEG_JOINT_KINDS, LEGS, GaitConfig
+
+LEG_JOINT_ORDER = tuple(f"{leg}_{kind}" for leg in LEGS for kind in LEG_JOINT_KINDS)
+"""Names of the :func:`leg_targets` output entries, in order."""
+
+LATERAL_SEQUENCE = ("LH", "LF", "RH", "RF")
+"""Footfall order of a lateral-sequence walk."""
+
+
+@dataclass(frozen=True)
+class GaitParams:
+    """Parameters of the Hildebrand gait (angles in rad, frequency in Hz)."""
+
+    frequency_hz: float
+    duty_factor: float = 0.75
+    phase_offset: float = 0.25
+    protraction_amplitude_rad: float = 0.45
+    protraction_bias_rad: float = 0.0
+    elevation_amplitude_rad: float = 0.5
+    stance_elevation_rad: float = 0.0
+
+    @classmethod
+    def from_config(cls, gait: GaitConfig) -> GaitParams:
+        return cls(
+            frequency_hz=gait.frequency_hz,
+            duty_factor=gait.duty_factor,
+            phase_offset=gait.phase_offset,
+            protraction_amplitude_rad=gait.protraction_amplitude_rad,
+            protraction_bias_rad=gait.protraction_bias_rad,
+            elevation_amplitude_rad=gait.elevation_amplitude_rad,
+            stance_elevation_rad=gait.stance_elevation_rad,
+        )
+
+    def footfall_offsets(self) -> NDArray[np.float64]:
+        """Footfall phase of each leg in ``LEGS`` order (LF, RF, LH, RH); LH lands at phase 0."""
+        offsets = {"LH": 0.0, "LF": self.phase_offset, "RH": 0.5, "RF": 0.5 + self.phase_offset}
+        return np.array([offsets[leg] % 1.0 for leg in LEGS])
+
+
+def leg_phases(phase: float, params: GaitParams) -> NDArray[np.float64]:
+    """Each leg's own phase ψ ∈ [0, 1) in ``LEGS`` order; ψ = 0 is its footfall."""
+    return np.mod(phase - params.footfall_offsets(), 1.0)
+
+
+def stance_mask(phase: float, params: GaitParams) -> NDArray[np.bool_]:
+    """Which legs the gait puts in stance at ``phase`` (``LEGS`` order)."""
+    return leg_phases(phase, params) < params.duty_factor
+
+
+def leg_targets(phase: float, params: GaitParams) -> NDArray[np.float64]:
+    """The 8 leg joint targets (rad) at gait ``phase``, in :data:`LEG_JOINT_ORDER`."""
+    psi = leg_phases(phase, params)
+    beta = params.duty_factor
+    out = np.empty(2 * len(LEGS))
+    for i, leg_psi in enumerate(psi):
+        if leg_psi < beta:
+            s = leg_psi / beta
+            protraction = params.protraction_bias_rad + params.protraction_amplitude_rad * (1.0 - 2.0 * s)
+            elevation = params.stance_elevation_rad
+        else:
+            s = (leg_psi - beta) / (1.0 - beta)
+            protraction = params.protraction_bias_rad - params.protraction_amplitude_rad * math.cos(math.pi * s)
+            elevation = params.stance_elevation_rad + params.elevation_amplitude_rad * math.sin(math.pi * s)
+        out[2 * i] = protraction
+        out[2 * i + 1] = elevation
+    return out

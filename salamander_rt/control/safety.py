@@ -1,0 +1,39 @@
+"""The last step before the backend: every command is made safe here.
+
+This first version enforces the joint table's position limits and rejects non-finite targets;
+rate limits, load windows and fault reactions plug in here too.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+from numpy.typing import NDArray
+
+from salamander_rt.backends.frames import JointCommand
+from salamander_rt.config import RobotConfig
+
+log = logging.getLogger(__name__)
+
+
+class Safety:
+    """Clips targets to ``[min_rad, max_rad]`` per joint and holds the last safe target for NaN/inf."""
+
+    def __init__(self, robot: RobotConfig) -> None:
+        self.min_rad = np.array([joint.min_rad for joint in robot.joints])
+        self.max_rad = np.array([joint.max_rad for joint in robot.joints])
+        self._last = np.array([joint.rest_rad for joint in robot.joints])
+        self.clipped_ticks = 0
+        self.nonfinite_ticks = 0
+
+    def apply(self, target_rad: NDArray[np.float64]) -> JointCommand:
+        finite = np.isfinite(target_rad)
+        if not finite.all():
+            self.nonfinite_ticks += 1
+            target_rad = np.where(finite, target_rad, self._last)
+        safe = np.clip(target_rad, self.min_rad, self.max_rad)
+        if not np.array_equal(safe, target_rad):
+            self.clipped_ticks += 1
+        self._last = safe
+        return JointCommand(safe)

@@ -1,0 +1,92 @@
+"""One walk from start to safe stop, with the paper's metrics: what ``salamander-rt run`` does."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from salamander_rt.backends.base import Backend
+from salamander_rt.config import Calibration
+from salamander_rt.control.spine import SpineController
+from salamander_rt.errors import BackendError
+from salamander_rt.eval.metrics import RunMetrics, trajectory_metrics
+from salamander_rt.runtime.clock import Clock, MonotonicClock, SimClock
+from salamander_rt.runtime.loop import ControlLoop, RunReport, TickRecord
+
+log = logging.getLogger(__name__)
+
+
+class TrajectoryObserver:
+    """Collects the torso pose of every walking tick (from the mocap source)."""
+
+    def __init__(self) -> None:
+        self.times_s: list[float] = []
+        self.xy_m: list[tuple[float, float]] = []
+        self.yaw_rad: list[float] = []
+
+    def __call__(self, record: TickRecord) -> None:
+        if record.run_phase != "walk" or record.mocap is None or not record.mocap.valid:
+            return
+        self.times_s.append(record.walk_time_s)
+        self.xy_m.append((float(record.mocap.position_m[0]), float(record.mocap.position_m[1])))
+        self.yaw_rad.append(record.mocap.yaw_rad)
+
+
+@dataclass(frozen=True)
+class WalkResult:
+    metrics: RunMetrics | None
+    report: RunReport
+
+    def as_dict(self) -> dict[str, object]:
+        out: dict[str, object] = dict(self.metrics.as_dict()) if self.metrics else {}
+        out.update(
+            sim_time_s=self.report.sim_time_s,
+            wall_time_s=self.report.wall_time_s,
+            ticks=self.report.ticks,
+            overruns=self.report.overruns,
+        )
+        return out
+
+
+def make_clock(backend: Backend, realtime: bool) -> Clock:
+    if realtime:
+        return MonotonicClock()
+    if not backend.supports_lockstep:
+        raise BackendError(f"the {backend.name} backend runs in real time only; add --realtime")
+    return SimClock()
+
+
+def run_walk(
+    calibration: Calibration,
+    backend: Backend,
+    spine: SpineController,
+    duration_s: float,
+    *,
+    realtime: bool = False,
+    observers: Sequence[Callable[[TickRecord], None]] = (),
+) -> WalkResult:
+    """Open the backend, walk for ``duration_s``, stop safely, close; metrics from the torso track."""
+    trajectory = TrajectoryObserver()
+
+    def observe(record: TickRecord) -> None:
+        trajectory(record)
+        for observer in observers:
+            observer(record)
+
+    with backend:
+        loop = ControlLoop(backend, make_clock(backend, realtime), calibration.robot, spine, observer=observe)
+        report = loop.run(duration_s)
+    metrics = None
+    if len(trajectory.times_s) > 1:
+        cycle = max(1, round(1.0 / (loop.gait.frequency_hz * loop.period_s)))
+        metrics = trajectory_metrics(
+            np.asarray(trajectory.times_s),
+            np.asarray(trajectory.xy_m),
+            np.asarray(trajectory.yaw_rad),
+            (calibration.twin.target_distance_m, 0.0),
+            cycle,
+        )
+    return WalkResult(metrics, report)

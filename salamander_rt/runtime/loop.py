@@ -1,0 +1,184 @@
+"""The fixed-rate control loop.
+
+One tick (see ``docs/architecture.md#the-tick``)::
+
+    lateness = clock.wait_until(deadline)          absolute deadline; overruns counted, re-phased
+    frame    = backend.read()                      SensorFrame
+    mocap    = mocap.latest()                      torso pose at capture time (may be None)
+    legs     = leg_targets(phase, gait)            pure function of phase
+    spine    = spine.target(SpineInput(...))       off / sine / policy
+    command  = safety.apply(targets)               limits → JointCommand
+    backend.write(command)                         one batch per bus
+    observer(TickRecord(...))                      must not block
+
+A run is: torque on → hold the rest pose for ``settle_s`` → walk for the requested duration (the
+gait amplitude ramps in over ``ramp_in_s``) → ramp back to rest over ``stop_ramp_s`` → torque off.
+Any exception inside the run goes to the one error path: safe stop (ramp to rest if the backend
+still answers, then torque off), then re-raise. The loop never imports a vendor SDK or MuJoCo.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from salamander_rt.backends.base import Backend
+from salamander_rt.backends.frames import JointCommand, SensorFrame
+from salamander_rt.config import GaitConfig, RobotConfig
+from salamander_rt.control.gait import LEG_JOINT_ORDER, GaitParams, leg_targets
+from salamander_rt.control.safety import Safety
+from salamander_rt.control.spine import SpineController, SpineInput
+from salamander_rt.mocap.base import MocapPose
+from salamander_rt.runtime.clock import Clock
+from salamander_rt.runtime.timing import TickTimer, TimingSummary
+
+log = logging.getLogger(__name__)
+
+RUN_PHASES = ("settle", "walk", "stop")
+
+
+@dataclass(frozen=True)
+class TickRecord:
+    """Everything one tick saw and decided; handed to the observer (metrics, recorder)."""
+
+    tick: int
+    run_phase: str
+    time_s: float
+    walk_time_s: float
+    gait_phase: float
+    frame: SensorFrame
+    mocap: MocapPose | None
+    command: JointCommand
+
+
+@dataclass
+class RunReport:
+    """What the loop measured about itself."""
+
+    ticks: int = 0
+    overruns: int = 0
+    walk_ticks: int = 0
+    sim_time_s: float = 0.0
+    wall_time_s: float = 0.0
+    timing: TimingSummary = field(default_factory=TimingSummary)
+
+
+class ControlLoop:
+    """Runs the tick at ``robot.control_rate_hz`` against any backend and clock."""
+
+    def __init__(
+        self,
+        backend: Backend,
+        clock: Clock,
+        robot: RobotConfig,
+        spine: SpineController,
+        *,
+        gait: GaitParams | None = None,
+        observer: Callable[[TickRecord], None] | None = None,
+    ) -> None:
+        self.backend = backend
+        self.clock = clock
+        self.robot = robot
+        self.schedule: GaitConfig = robot.gait
+        self.gait = gait or GaitParams.from_config(robot.gait)
+        self.spine = spine
+        self.safety = Safety(robot)
+        self.observer = observer
+        self.period_s = robot.control_period_s
+        names = robot.joint_names
+        self._legs = np.array([names.index(n) for n in LEG_JOINT_ORDER])
+        self._spine = names.index("spine")
+        self._rest = np.array([joint.rest_rad for joint in robot.joints])
+        self._mocap = backend.mocap()
+        self._last_command = JointCommand(self._rest.copy())
+        self._timer = TickTimer(self.period_s)
+        self._tick = 0
+        self._deadline = 0.0
+
+    def run(self, walk_duration_s: float) -> RunReport:
+        """Settle, walk for ``walk_duration_s``, stop safely; torque is off when this returns or raises."""
+        wall_start = time.perf_counter()
+        start = self.clock.now()
+        self._deadline = start
+        self.backend.enable_torque()
+        try:
+            self._hold(self.schedule.settle_s, "settle")
+            self._walk(walk_duration_s)
+            self._ramp_to_rest()
+        except BaseException as exc:
+            self._on_error(exc)
+            raise
+        finally:
+            self.backend.disable_torque()
+        report = RunReport(
+            ticks=self._tick,
+            overruns=self._timer.overruns,
+            walk_ticks=round(walk_duration_s / self.period_s),
+            sim_time_s=self._tick * self.period_s,
+            wall_time_s=time.perf_counter() - wall_start,
+            timing=self._timer.summary(),
+        )
+        return report
+
+    # -- run phases ---------------------------------------------------------------------------
+    def _hold(self, duration_s: float, run_phase: str) -> None:
+        for _ in range(round(duration_s / self.period_s)):
+            self._step(run_phase, 0.0, 0.0, lambda _frame, _mocap: self._rest)
+
+    def _walk(self, duration_s: float) -> None:
+        ramp_s = self.schedule.ramp_in_s
+        for k in range(round(duration_s / self.period_s)):
+            walk_time_s = k * self.period_s
+            phase = (walk_time_s * self.gait.frequency_hz) % 1.0
+            weight = 1.0 if ramp_s <= 0.0 else min(1.0, walk_time_s / ramp_s)
+
+            def targets(frame: SensorFrame, mocap: MocapPose | None, phase: float = phase, weight: float = weight) -> NDArray[np.float64]:
+                goal = self._rest.copy()
+                goal[self._legs] = leg_targets(phase, self.gait)
+                goal[self._spine] = self.spine.target(SpineInput(phase, frame, mocap))
+                return self._rest + weight * (goal - self._rest)
+
+            self._step("walk", walk_time_s, phase, targets)
+
+    def _ramp_to_rest(self) -> None:
+        start = self._last_command.position_rad.copy()
+        n = max(1, round(self.schedule.stop_ramp_s / self.period_s))
+        for k in range(1, n + 1):
+            alpha = 0.5 - 0.5 * math.cos(math.pi * k / n)
+            self._step("stop", 0.0, 0.0, lambda _f, _m, a=alpha: start + a * (self._rest - start))
+
+    def _on_error(self, exc: BaseException) -> None:
+        """The one error path: log, try to bring the robot to rest, leave torque off to the caller."""
+        log.error("control loop stopped by %s: %s — safe stop", type(exc).__name__, exc)
+        try:
+            self._ramp_to_rest()
+        except Exception as again:  # the backend may be gone; torque off still follows
+            log.error("safe-stop ramp failed (%s); turning torque off", again)
+
+    # -- the tick -------------------------------------------------------------------------------
+    def _step(
+        self,
+        run_phase: str,
+        walk_time_s: float,
+        gait_phase: float,
+        targets: Callable[[SensorFrame, MocapPose | None], NDArray[np.float64]],
+    ) -> None:
+        lateness = self.clock.wait_until(self._deadline)
+        work_start = time.perf_counter()
+        frame = self.backend.read()
+        mocap = self._mocap.latest() if self._mocap is not None else None
+        command = self.safety.apply(targets(frame, mocap))
+        self.backend.write(command)
+        self._last_command = command
+        if self.observer is not None:
+            self.observer(
+                TickRecord(self._tick, run_phase, frame.stamp_s, walk_time_s, gait_phase, frame, mocap, command)
+            )
+        self._tick += 1
+        self._deadline = self._timer.finish_tick(self._deadline, lateness, time.perf_counter() - work_start, self.clock.now())

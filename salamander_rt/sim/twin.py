@@ -1,0 +1,125 @@
+"""The MuJoCo twin: model, servo goals, stepping and named state read-out.
+
+All joint access goes through index arrays resolved *by name* once, in the joint table's order
+(``calibration.robot.joints``); nothing here uses raw ``qpos`` offsets.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from salamander_rt.config import LEGS, SPINE_JOINT, Calibration
+from salamander_rt.errors import TimingError
+from salamander_rt.sim.mjcf import build_mjcf
+
+
+def substeps_per_period(period_s: float, timestep_s: float) -> int:
+    """Physics steps per control period; raises if the period is not an integer multiple."""
+    ratio = period_s / timestep_s
+    n = round(ratio)
+    if n < 1 or abs(ratio - n) > 1e-9 * max(1.0, ratio):
+        raise TimingError(
+            f"control period {period_s:g} s is not a multiple of physics step {timestep_s:g} s "
+            f"(ratio {ratio:.6g}); change robot.control_rate_hz or physics.timestep_s"
+        )
+    return n
+
+
+class Twin:
+    """One MuJoCo model and data of the robot; goals in, named state out."""
+
+    def __init__(self, calibration: Calibration) -> None:
+        self.calibration = calibration
+        self.model = mujoco.MjModel.from_xml_string(build_mjcf(calibration))
+        self.data = mujoco.MjData(self.model)
+        names = calibration.robot.joint_names
+        self.joint_names = names
+        self._qpos = np.array([self.model.joint(n).qposadr[0] for n in names])
+        self._dof = np.array([self.model.joint(n).dofadr[0] for n in names])
+        self._act = np.array([self.model.actuator(n).id for n in names])
+        self._stall = self.model.actuator_forcerange[self._act, 1].copy()
+        self._gain = self.model.actuator_gainprm[self._act, 0].copy()
+        self._damping = self.model.dof_damping[self._dof].copy()
+        self._torso = self.model.body("front").id
+        self._root_qpos = self.model.joint("root").qposadr[0]
+        self._spine_lock = self.model.equality("spine_lock").id
+        self._floor = self.model.geom("floor").id
+        self._feet = np.array([self.model.geom(f"{leg}_foot").id for leg in LEGS])
+        self._foot_slot = {int(g): i for i, g in enumerate(self._feet)}
+        self._spine_index = names.index(SPINE_JOINT)
+        self.torque_enabled = True
+
+    @property
+    def timestep_s(self) -> float:
+        return float(self.model.opt.timestep)
+
+    @property
+    def time_s(self) -> float:
+        return float(self.data.time)
+
+    def reset(self, joint_rad: NDArray[np.float64]) -> None:
+        """Put the robot at the origin with the given joint angles and goals, feet just above the floor."""
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[self._qpos] = joint_rad
+        self.data.ctrl[self._act] = joint_rad
+        mujoco.mj_forward(self.model, self.data)
+        self._place_on_floor()
+
+    def _place_on_floor(self) -> None:
+        lowest = min(self.data.geom_xpos[g, 2] - self.model.geom_size[g, 0] for g in self._feet)
+        self.data.qpos[self._root_qpos + 2] -= lowest - 0.002
+        mujoco.mj_forward(self.model, self.data)
+
+    def set_goal(self, goal_rad: NDArray[np.float64]) -> None:
+        """Servo goal positions (rad, joint-table order), held until the next call."""
+        self.data.ctrl[self._act] = goal_rad
+
+    def step(self, n_steps: int) -> None:
+        mujoco.mj_step(self.model, self.data, nstep=n_steps)
+
+    def set_torque_enabled(self, enabled: bool) -> None:
+        """Torque off: no drive and no back-EMF braking (windings open); gear friction stays."""
+        self.model.actuator_gainprm[self._act, 0] = self._gain if enabled else 0.0
+        self.model.actuator_biasprm[self._act, 1] = -self._gain if enabled else 0.0
+        self.model.dof_damping[self._dof] = self._damping if enabled else 0.0
+        self.torque_enabled = enabled
+
+    def set_spine_locked(self, locked: bool) -> None:
+        """Lock the spine straight: the paper's 8-joint configuration."""
+        self.data.eq_active[self._spine_lock] = locked
+
+    @property
+    def spine_locked(self) -> bool:
+        return bool(self.data.eq_active[self._spine_lock])
+
+    def joint_positions_rad(self) -> NDArray[np.float64]:
+        return self.data.qpos[self._qpos].copy()
+
+    def joint_velocities_rad_s(self) -> NDArray[np.float64]:
+        return self.data.qvel[self._dof].copy()
+
+    def servo_torques_nm(self) -> NDArray[np.float64]:
+        """Motor torque at the output shaft: drive minus back-EMF braking (what load estimates)."""
+        damping = self.model.dof_damping[self._dof] * self.data.qvel[self._dof]
+        return np.asarray(self.data.actuator_force[self._act] - damping)
+
+    def stall_torques_nm(self) -> NDArray[np.float64]:
+        return self._stall.copy()
+
+    def torso_pose(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """World position (m) and orientation quaternion (w, x, y, z) of the front segment."""
+        return self.data.xpos[self._torso].copy(), self.data.xquat[self._torso].copy()
+
+    def foot_contacts(self) -> NDArray[np.bool_]:
+        """Which feet touch the floor, in ``LEGS`` order (LF, RF, LH, RH)."""
+        touching = np.zeros(len(LEGS), dtype=bool)
+        contacts = self.data.contact
+        for i in range(self.data.ncon):
+            g1, g2 = int(contacts.geom1[i]), int(contacts.geom2[i])
+            other = g2 if g1 == self._floor else g1 if g2 == self._floor else -1
+            slot = self._foot_slot.get(other)
+            if slot is not None:
+                touching[slot] = True
+        return touching
