@@ -27,7 +27,9 @@ def _positive_float(text: str) -> float:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="salamander-rt", description="Control host for the salamander robot and its MuJoCo twin.")
+    parser = argparse.ArgumentParser(
+        prog="salamander-rt", description="Control host for the salamander robot and its MuJoCo twin."
+    )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -35,10 +37,20 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="walk for a while and print the paper's metrics")
     run.add_argument("--backend", default="sim", help="robot backend (default: sim, the in-process twin)")
     run.add_argument("--spine", default="off", help="spine controller: off (8-joint, spine held straight) or sine")
-    run.add_argument("--duration", type=_positive_float, default=24.0, metavar="S", help="walking time in s (default 24)")
+    run.add_argument(
+        "--duration", type=_positive_float, default=24.0, metavar="S", help="walking time in s (default 24)"
+    )
     run.add_argument("--realtime", action="store_true", help="pace the loop by the wall clock")
-    run.add_argument("--config", type=Path, default=None, metavar="PATH", help="calibration folder or robot.toml (default calibration/)")
-    run.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the twin's initial-state perturbation (default 0)")
+    run.add_argument(
+        "--config",
+        type=Path,
+        default=None,
+        metavar="PATH",
+        help="calibration folder or robot.toml (default calibration/)",
+    )
+    run.add_argument(
+        "--seed", type=int, default=0, metavar="N", help="seed of the twin's initial-state perturbation (default 0)"
+    )
     run.add_argument("--json", type=Path, default=None, metavar="PATH", help="also write the metrics as JSON")
     return parser
 
@@ -48,22 +60,25 @@ def _print_joint_table(calibration: Calibration) -> None:
     print(f"{robot.name}: {len(robot.joints)} joints at {robot.control_rate_hz:g} Hz")
     print(f"  {'joint':<16}{'servo':<8}{'bus':<8}{'id':>3}{'sign':>5}{'min rad':>9}{'max rad':>9}{'rest':>7}")
     for j in robot.joints:
-        print(f"  {j.name:<16}{j.servo.name:<8}{j.bus:<8}{j.servo_id:>3}{j.sign:>5}{j.min_rad:>9.3f}{j.max_rad:>9.3f}{j.rest_rad:>7.3f}")
+        limits = f"{j.min_rad:>9.3f}{j.max_rad:>9.3f}{j.rest_rad:>7.3f}"
+        print(f"  {j.name:<16}{j.servo.name:<8}{j.bus:<8}{j.servo_id:>3}{j.sign:>5}{limits}")
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from salamander_rt.backends.registry import create_backend
+    from salamander_rt.backends.registry import backend_class
     from salamander_rt.control.spine import make_spine_controller
     from salamander_rt.eval.walk import run_walk
 
+    backend_type = backend_class(args.backend)
     calibration = load_calibration(args.config)
     spine = make_spine_controller(args.spine, calibration.robot)
     options: dict[str, object] = {}
     if args.backend == "sim":
         options = {"spine_locked": spine.locks_spine, "seed": args.seed}
-    backend = create_backend(args.backend, calibration, **options)
+    backend = backend_type(calibration, **options)
     _print_joint_table(calibration)
-    print(f"walking {args.duration:g} s on {args.backend} (spine {args.spine}{', real time' if args.realtime else ''}) ...", flush=True)
+    pacing = ", real time" if args.realtime else ""
+    print(f"walking {args.duration:g} s on {args.backend} (spine {args.spine}{pacing}) ...", flush=True)
     result = run_walk(calibration, backend, spine, args.duration, realtime=args.realtime)
     _print_result(result.as_dict())
     if args.json is not None:
@@ -85,7 +100,9 @@ def _print_result(values: dict[str, object]) -> None:
     show("MDB", "mdb_m", 1, "m", ".3f")
     show("DY", "dy_m", 1, "m", ".3f")
     reached = values.get("reached_goal")
-    print(f"  {'time to goal':<22}{values['time_to_goal_s']:.2f} s" if reached else f"  {'time to goal':<22}not reached")
+    print(
+        f"  {'time to goal':<22}{values['time_to_goal_s']:.2f} s" if reached else f"  {'time to goal':<22}not reached"
+    )
     print(f"  {'ticks / overruns':<22}{values['ticks']} / {values['overruns']}")
     show("sim time", "sim_time_s", 1, "s")
     show("wall time", "wall_time_s", 1, "s", ".3f")
@@ -96,7 +113,9 @@ COMMANDS = {"run": _cmd_run}
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(name)s: %(message)s"
+    )
     try:
         return COMMANDS[args.command](args)
     except SalamanderError as exc:

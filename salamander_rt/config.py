@@ -18,10 +18,13 @@ LEGS = ("LF", "RF", "LH", "RH")
 
 LEG_JOINT_KINDS = ("protraction", "elevation")
 SPINE_JOINT = "spine"
-JOINT_NAMES = tuple(f"{leg}_{kind}" for leg in LEGS for kind in LEG_JOINT_KINDS) + (SPINE_JOINT,)
+JOINT_NAMES = (*(f"{leg}_{kind}" for leg in LEGS for kind in LEG_JOINT_KINDS), SPINE_JOINT)
 """The nine joints the robot has; ``robot.toml`` must list each exactly once (any order)."""
 
 DEFAULT_CALIBRATION_DIR = Path("calibration")
+"""Looked up in the working directory first, then beside the installed package (a source checkout)."""
+
+CHECKOUT_CALIBRATION_DIR = Path(__file__).resolve().parents[1] / "calibration"
 
 
 @dataclass(frozen=True)
@@ -138,7 +141,15 @@ class Calibration:
 
 def resolve_calibration_paths(path: Path | str | None) -> tuple[Path, Path]:
     """``--config`` takes the calibration folder or a ``robot.toml`` with its ``twin.toml`` beside it."""
-    base = Path(path) if path is not None else DEFAULT_CALIBRATION_DIR
+    if path is None:
+        candidates = (DEFAULT_CALIBRATION_DIR, CHECKOUT_CALIBRATION_DIR)
+        found = next((c for c in candidates if (c / "robot.toml").is_file()), None)
+        if found is None:
+            tried = " and ".join(str(c) for c in candidates)
+            raise ConfigError(tried, "<path>", "no robot.toml found; pass --config with the calibration folder")
+        base = found
+    else:
+        base = Path(path)
     if base.is_dir():
         return base / "robot.toml", base / "twin.toml"
     if base.suffix == ".toml":
@@ -211,7 +222,9 @@ def _load_joints(root: Table, buses: dict[str, BusConfig]) -> tuple[JointConfig,
                 "Protocol 1.0 devices; choose another id (0–252)",
             )
         if (bus, servo_id) in seen_ids:
-            raise table.error("id", f"{servo_id} is a duplicate servo id on bus {bus!r} (also {seen_ids[bus, servo_id]})")
+            raise table.error(
+                "id", f"{servo_id} is a duplicate servo id on bus {bus!r} (also {seen_ids[bus, servo_id]})"
+            )
         seen_ids[bus, servo_id] = name
         protocols = protocols_on_bus.setdefault(bus, {})
         protocols.setdefault(servo.protocol, name)
@@ -240,13 +253,16 @@ def _load_joints(root: Table, buses: dict[str, BusConfig]) -> tuple[JointConfig,
             raise table.error("max_rad", f"{joint.max_rad!r} must be greater than min_rad = {joint.min_rad!r}")
         if not joint.min_rad <= joint.rest_rad <= joint.max_rad:
             raise table.error(
-                "rest_rad", f"{joint.rest_rad!r} is out of range; allowed: min_rad to max_rad ({joint.min_rad} to {joint.max_rad})"
+                "rest_rad",
+                f"{joint.rest_rad!r} is out of range; allowed: min_rad to max_rad ({joint.min_rad} to {joint.max_rad})",
             )
         table.finish()
         joints.append(joint)
     missing = [name for name in JOINT_NAMES if name not in seen_names]
     if missing:
-        raise root.error("joints", f"missing joint(s) {', '.join(missing)}; the table must list all of {', '.join(JOINT_NAMES)}")
+        raise root.error(
+            "joints", f"missing joint(s) {', '.join(missing)}; the table must list all of {', '.join(JOINT_NAMES)}"
+        )
     return tuple(joints)
 
 

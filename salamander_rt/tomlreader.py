@@ -11,7 +11,7 @@ import math
 import tomllib
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from salamander_rt.errors import ConfigError
 
@@ -67,7 +67,7 @@ class Table:
         return default
 
     def _typed(self, name: str, value: object, kinds: tuple[type, ...], what: str) -> None:
-        if isinstance(value, bool) and bool not in kinds or not isinstance(value, kinds):
+        if (isinstance(value, bool) and bool not in kinds) or not isinstance(value, kinds):
             raise self.error(name, f"{value!r} is a {_type_name(value)}; expected {what}")
 
     def number(
@@ -95,7 +95,7 @@ class Table:
         value = self._get(name, default)
         self._typed(name, value, (int,), "an integer")
         self._check_range(name, float(value), minimum, maximum, None)  # type: ignore[arg-type]
-        return int(value)  # type: ignore[call-overload]
+        return cast(int, value)  # _typed checked it
 
     def string(self, name: str, default: str | object = _MISSING, *, choices: tuple[str, ...] = ()) -> str:
         """A string, optionally one of ``choices``."""

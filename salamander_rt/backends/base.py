@@ -62,7 +62,9 @@ class Backend(ABC):
         self._require(State.ACTIVE, call="write")
         goal = command.position_rad
         if goal.shape != (len(self.joint_names),) or not np.isfinite(goal).all():
-            raise BackendError(f"command must be {len(self.joint_names)} finite angles in joint-table order, got {goal!r}")
+            raise BackendError(
+                f"command must be {len(self.joint_names)} finite angles in joint-table order, got {goal!r}"
+            )
         self._write(command)
 
     def disable_torque(self) -> None:
@@ -88,7 +90,9 @@ class Backend(ABC):
         self.open()
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None) -> None:
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
         self.close()
 
     def _require(self, *allowed: State, call: str) -> None:

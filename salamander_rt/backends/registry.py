@@ -19,8 +19,8 @@ def available_backends() -> tuple[str, ...]:
     return tuple(BACKENDS)
 
 
-def create_backend(name: str, calibration: Calibration, **options: Any) -> Backend:
-    """Instantiate the named backend; an unknown name lists the available ones."""
+def backend_class(name: str) -> type[Backend]:
+    """Import the named backend's class; an unknown name lists the available ones."""
     try:
         target = BACKENDS[name]
     except KeyError:
@@ -33,4 +33,9 @@ def create_backend(name: str, calibration: Calibration, **options: Any) -> Backe
             f"backend {name!r} needs {exc.name!r}, which is not installed; run `pip install salamander-rt`"
         ) from exc
     cls: type[Backend] = getattr(module, class_name)
-    return cls(calibration, **options)
+    return cls
+
+
+def create_backend(name: str, calibration: Calibration, **options: Any) -> Backend:
+    """Instantiate the named backend with its options."""
+    return backend_class(name)(calibration, **options)

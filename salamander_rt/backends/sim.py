@@ -75,7 +75,9 @@ class SimBackend(Backend):
         position = quantize_rad(twin.joint_positions_rad(), self._sign, self._offset)
         velocity = np.round(twin.joint_velocities_rad_s() / SPEED_RAD_S_PER_UNIT) * SPEED_RAD_S_PER_UNIT
         load = np.round(twin.servo_torques_nm() / self._stall / LOAD_FRACTION_PER_UNIT) * LOAD_FRACTION_PER_UNIT
-        return SensorFrame(twin.time_s, position, velocity, np.clip(load, -1.0, 1.0), np.zeros(len(position), dtype=bool))
+        return SensorFrame(
+            twin.time_s, position, velocity, np.clip(load, -1.0, 1.0), np.zeros(len(position), dtype=bool)
+        )
 
     def _write(self, command: JointCommand) -> None:
         self.twin.set_goal(quantize_rad(command.position_rad, self._sign, self._offset))

@@ -22,7 +22,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -99,13 +99,12 @@ class ControlLoop:
         self._last_command = JointCommand(self._rest.copy())
         self._timer = TickTimer(self.period_s)
         self._tick = 0
-        self._deadline = 0.0
+        self._slot = 0
 
     def run(self, walk_duration_s: float) -> RunReport:
         """Settle, walk for ``walk_duration_s``, stop safely; torque is off when this returns or raises."""
         wall_start = time.perf_counter()
-        start = self.clock.now()
-        self._deadline = start
+        self._timer.origin_s = self.clock.now()
         self.backend.enable_torque()
         try:
             self._hold(self.schedule.settle_s, "settle")
@@ -120,38 +119,35 @@ class ControlLoop:
             ticks=self._tick,
             overruns=self._timer.overruns,
             walk_ticks=round(walk_duration_s / self.period_s),
-            sim_time_s=self._tick * self.period_s,
+            sim_time_s=self._slot * self.period_s,
             wall_time_s=time.perf_counter() - wall_start,
             timing=self._timer.summary(),
         )
         return report
 
     # -- run phases ---------------------------------------------------------------------------
+    def _due(self, duration_s: float) -> Iterator[tuple[int, int]]:
+        """``(index, count)`` of each slot of the next ``duration_s`` still due; each ``_step`` moves on
+        at least one slot, and slots lost to an overrun are skipped, not run late."""
+        start, count = self._slot, max(1, round(duration_s / self.period_s))
+        while self._slot < start + count:
+            yield self._slot - start, count
+
     def _hold(self, duration_s: float, run_phase: str) -> None:
-        for _ in range(round(duration_s / self.period_s)):
-            self._step(run_phase, 0.0, 0.0, lambda _frame, _mocap: self._rest)
+        for _ in self._due(duration_s):
+            self._step(run_phase, weight=0.0, hold=self._rest)
 
     def _walk(self, duration_s: float) -> None:
         ramp_s = self.schedule.ramp_in_s
-        for k in range(round(duration_s / self.period_s)):
-            walk_time_s = k * self.period_s
-            phase = (walk_time_s * self.gait.frequency_hz) % 1.0
+        for index, _ in self._due(duration_s):
+            walk_time_s = index * self.period_s
             weight = 1.0 if ramp_s <= 0.0 else min(1.0, walk_time_s / ramp_s)
-
-            def targets(frame: SensorFrame, mocap: MocapPose | None, phase: float = phase, weight: float = weight) -> NDArray[np.float64]:
-                goal = self._rest.copy()
-                goal[self._legs] = leg_targets(phase, self.gait)
-                goal[self._spine] = self.spine.target(SpineInput(phase, frame, mocap))
-                return self._rest + weight * (goal - self._rest)
-
-            self._step("walk", walk_time_s, phase, targets)
+            self._step("walk", weight=weight, walk_time_s=walk_time_s)
 
     def _ramp_to_rest(self) -> None:
         start = self._last_command.position_rad.copy()
-        n = max(1, round(self.schedule.stop_ramp_s / self.period_s))
-        for k in range(1, n + 1):
-            alpha = 0.5 - 0.5 * math.cos(math.pi * k / n)
-            self._step("stop", 0.0, 0.0, lambda _f, _m, a=alpha: start + a * (self._rest - start))
+        for index, count in self._due(self.schedule.stop_ramp_s):
+            self._step("stop", weight=0.5 + 0.5 * math.cos(math.pi * (index + 1) / count), hold=start)
 
     def _on_error(self, exc: BaseException) -> None:
         """The one error path: log, try to bring the robot to rest, leave torque off to the caller."""
@@ -163,22 +159,26 @@ class ControlLoop:
 
     # -- the tick -------------------------------------------------------------------------------
     def _step(
-        self,
-        run_phase: str,
-        walk_time_s: float,
-        gait_phase: float,
-        targets: Callable[[SensorFrame, MocapPose | None], NDArray[np.float64]],
+        self, run_phase: str, *, weight: float, walk_time_s: float = 0.0, hold: NDArray[np.float64] | None = None
     ) -> None:
-        lateness = self.clock.wait_until(self._deadline)
+        """One tick. The target is ``rest + weight · (pose − rest)`` where the pose is ``hold`` or, when
+        walking, the gait and spine pose at ``walk_time_s``."""
+        lateness = self.clock.wait_until(self._timer.deadline(self._slot))
         work_start = time.perf_counter()
         frame = self.backend.read()
         mocap = self._mocap.latest() if self._mocap is not None else None
-        command = self.safety.apply(targets(frame, mocap))
+        phase = (walk_time_s * self.gait.frequency_hz) % 1.0 if hold is None else 0.0
+        pose = hold if hold is not None else self._walking_pose(phase, frame, mocap)
+        command = self.safety.apply(self._rest + weight * (pose - self._rest))
         self.backend.write(command)
         self._last_command = command
         if self.observer is not None:
-            self.observer(
-                TickRecord(self._tick, run_phase, frame.stamp_s, walk_time_s, gait_phase, frame, mocap, command)
-            )
+            self.observer(TickRecord(self._tick, run_phase, frame.stamp_s, walk_time_s, phase, frame, mocap, command))
         self._tick += 1
-        self._deadline = self._timer.finish_tick(self._deadline, lateness, time.perf_counter() - work_start, self.clock.now())
+        self._slot = self._timer.finish_tick(self._slot, lateness, time.perf_counter() - work_start, self.clock.now())
+
+    def _walking_pose(self, phase: float, frame: SensorFrame, mocap: MocapPose | None) -> NDArray[np.float64]:
+        pose = self._rest.copy()
+        pose[self._legs] = leg_targets(phase, self.gait)
+        pose[self._spine] = self.spine.target(SpineInput(phase, frame, mocap))
+        return pose

@@ -27,35 +27,42 @@ class TimingSummary:
 
 
 class TickTimer:
-    """Keeps the deadline schedule ``next = previous + period`` and counts what it misses.
+    """Keeps the deadline grid ``origin + slot · period`` and counts what it misses.
 
-    A tick that ends after the next deadline is an overrun; the missed deadlines are skipped (counted
-    as overruns) so the loop re-phases onto the original grid instead of bursting to catch up.
+    Deadlines are computed from an integer slot, never accumulated, so they cannot drift. A tick that
+    ends after the next deadline is an overrun; the missed slots are skipped (and counted) so the
+    loop re-phases onto the grid instead of bursting to catch up.
     """
 
-    def __init__(self, period_s: float) -> None:
+    def __init__(self, period_s: float, origin_s: float = 0.0) -> None:
         self.period_s = period_s
+        self.origin_s = origin_s
         self.overruns = 0
         self._lateness: list[float] = []
         self._compute: list[float] = []
         self._last_warning_s = -math.inf
         self._unreported = 0
 
-    def finish_tick(self, deadline_s: float, lateness_s: float, compute_s: float, now_s: float) -> float:
-        """Record one tick; return the next deadline."""
+    def deadline(self, slot: int) -> float:
+        return self.origin_s + slot * self.period_s
+
+    def finish_tick(self, slot: int, lateness_s: float, compute_s: float, now_s: float) -> int:
+        """Record the tick that ran in ``slot``; return the slot of the next tick."""
         self._lateness.append(lateness_s)
         self._compute.append(compute_s)
-        next_deadline = deadline_s + self.period_s
-        if now_s > next_deadline:
-            missed = math.ceil((now_s - next_deadline) / self.period_s)
+        next_slot = slot + 1
+        if now_s > self.deadline(next_slot):
+            missed = math.ceil((now_s - self.deadline(next_slot)) / self.period_s - 1e-9)
             self.overruns += missed
             self._unreported += missed
-            next_deadline += missed * self.period_s
+            next_slot += missed
             if now_s - self._last_warning_s >= WARN_INTERVAL_S:
-                log.warning("missed %d tick(s) at %.0f Hz (total %d)", self._unreported, 1.0 / self.period_s, self.overruns)
+                log.warning(
+                    "missed %d tick(s) at %.0f Hz (total %d)", self._unreported, 1.0 / self.period_s, self.overruns
+                )
                 self._last_warning_s = now_s
                 self._unreported = 0
-        return next_deadline
+        return next_slot
 
     def summary(self) -> TimingSummary:
         if not self._lateness:

@@ -11,6 +11,7 @@ on every leg. Only feet, shells and servo housings touch the floor; the robot do
 The target ball is a visual-only sphere ``target`` at ``target.distance_m`` on the x axis.
 """
 
+# ruff: noqa: E501 - the MJCF template keeps one XML element per line for readability
 from __future__ import annotations
 
 from salamander_rt.config import LEGS, SPINE_JOINT, Calibration, TwinConfig
@@ -22,7 +23,7 @@ _VISUAL_GEOM = 'contype="0" conaffinity="0"'
 
 
 def _vec(*values: float) -> str:
-    return " ".join(f"{v:.6g}" for v in values)
+    return " ".join(f"{v:.12g}" for v in values)
 
 
 def standing_height_m(twin: TwinConfig) -> float:
@@ -32,7 +33,9 @@ def standing_height_m(twin: TwinConfig) -> float:
 
 def _servo_box(name: str, size_m: tuple[float, float, float], mass_kg: float, pos: str, rgba: str) -> str:
     half = _vec(*(s / 2 for s in size_m))
-    return f'<geom name="{name}" type="box" size="{half}" pos="{pos}" mass="{mass_kg:.6g}" rgba="{rgba}" {_ROBOT_GEOM}/>'
+    return (
+        f'<geom name="{name}" type="box" size="{half}" pos="{pos}" mass="{mass_kg:.12g}" rgba="{rgba}" {_ROBOT_GEOM}/>'
+    )
 
 
 def _leg(leg: str, x_m: float, twin: TwinConfig, joint_attrs: dict[str, str]) -> str:
@@ -48,15 +51,15 @@ def _leg(leg: str, x_m: float, twin: TwinConfig, joint_attrs: dict[str, str]) ->
         <joint name="{leg}_protraction" axis="{_vec(0, 0, -side)}" {joint_attrs["XL-320"]}/>
         {_servo_box(f"{leg}_protraction_servo", (xl.size_m[1], xl.size_m[0], xl.size_m[2]), xl.mass_kg, _vec(0, side * 0.012, 0), servo_rgba)}
         <geom name="{leg}_upper_link" type="capsule" fromto="{_vec(0, side * 0.012, 0, 0, upper, 0)}" size="0.006"
-              mass="{twin.leg_link_mass_kg:.6g}" rgba="{link_rgba}" {_ROBOT_GEOM}/>
+              mass="{twin.leg_link_mass_kg:.12g}" rgba="{link_rgba}" {_ROBOT_GEOM}/>
         <body name="{leg}_thigh" pos="{_vec(0, upper, 0)}">
           <joint name="{leg}_elevation" axis="{_vec(side, 0, 0)}" {joint_attrs["XL-320"]}/>
           {_servo_box(f"{leg}_elevation_servo", xl.size_m, xl.mass_kg, "0 0 0", servo_rgba)}
           <geom name="{leg}_lower_link" type="capsule" fromto="0 0 0 {foot}" size="0.006"
-                mass="{twin.leg_link_mass_kg:.6g}" rgba="{link_rgba}" {_ROBOT_GEOM}/>
+                mass="{twin.leg_link_mass_kg:.12g}" rgba="{link_rgba}" {_ROBOT_GEOM}/>
           <body name="{leg}_foot" pos="{foot}">
-            <geom name="{leg}_foot" type="sphere" size="{twin.foot_radius_m:.6g}" mass="0.002"
-                  friction="{twin.foot_friction:.6g} 0.005 0.0001" rgba="0.1 0.1 0.1 1" {_ROBOT_GEOM}/>
+            <geom name="{leg}_foot" type="sphere" size="{twin.foot_radius_m:.12g}" mass="0.002"
+                  friction="{twin.foot_friction:.12g} 0.005 0.0001" rgba="0.1 0.1 0.1 1" {_ROBOT_GEOM}/>
           </body>
         </body>
       </body>"""
@@ -68,8 +71,8 @@ def build_mjcf(calibration: Calibration) -> str:
     dynamics = {name: ServoDynamics.from_spec(SERVO_MODELS[name], params) for name, params in twin.servos.items()}
     joint_attrs = {
         name: (
-            f'damping="{d.back_emf_damping_nms:.6g}" armature="{d.armature_kgm2:.6g}" '
-            f'frictionloss="{d.frictionloss_nm:.6g}"'
+            f'damping="{d.back_emf_damping_nms:.12g}" armature="{d.armature_kgm2:.12g}" '
+            f'frictionloss="{d.frictionloss_nm:.12g}"'
         )
         for name, d in dynamics.items()
     }
@@ -78,20 +81,23 @@ def build_mjcf(calibration: Calibration) -> str:
     rear_centre = -twin.spine_gap_m / 2 - half_len
     shell = _vec(half_len, twin.segment_width_m / 2, twin.segment_height_m / 2)
     height = standing_height_m(twin) + 0.005
-    legs = {leg: _leg(leg, twin.girdle_offset_m if leg[1] == "F" else rear_centre - twin.girdle_offset_m, twin, joint_attrs) for leg in LEGS}
+    legs = {
+        leg: _leg(leg, twin.girdle_offset_m if leg[1] == "F" else rear_centre - twin.girdle_offset_m, twin, joint_attrs)
+        for leg in LEGS
+    }
     actuators = []
     for joint in calibration.robot.joints:
         d = dynamics[joint.servo.name]
         k = d.stiffness_nm_per_rad
         actuators.append(
-            f'<general name="{joint.name}" joint="{joint.name}" gainprm="{k:.6g}" biastype="affine" '
-            f'biasprm="0 {-k:.6g} 0" forcerange="{_vec(-d.stall_torque_nm, d.stall_torque_nm)}" '
+            f'<general name="{joint.name}" joint="{joint.name}" gainprm="{k:.12g}" biastype="affine" '
+            f'biasprm="0 {-k:.12g} 0" forcerange="{_vec(-d.stall_torque_nm, d.stall_torque_nm)}" '
             f'ctrlrange="-2.62 2.62"/>'
         )
     ax = AX12A
     return f"""<mujoco model="salamander-twin">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="{twin.timestep_s:.6g}" integrator="implicitfast"/>
+  <option timestep="{twin.timestep_s:.12g}" integrator="implicitfast"/>
   <visual><global offwidth="1280" offheight="720"/></visual>
   <asset>
     <texture name="grid" type="2d" builtin="checker" rgb1="0.85 0.85 0.85" rgb2="0.7 0.7 0.7" width="256" height="256"/>
@@ -99,25 +105,25 @@ def build_mjcf(calibration: Calibration) -> str:
   </asset>
   <worldbody>
     <light name="sun" pos="1 0 3" dir="0 0 -1" directional="true"/>
-    <geom name="floor" type="plane" size="6 6 0.1" material="grid" friction="{twin.floor_friction:.6g} 0.005 0.0001"
+    <geom name="floor" type="plane" size="6 6 0.1" material="grid" friction="{twin.floor_friction:.12g} 0.005 0.0001"
           contype="1" conaffinity="2"/>
-    <geom name="target" type="sphere" size="{twin.target_radius_m:.6g}" pos="{_vec(twin.target_distance_m, 0, twin.target_radius_m)}"
+    <geom name="target" type="sphere" size="{twin.target_radius_m:.12g}" pos="{_vec(twin.target_distance_m, 0, twin.target_radius_m)}"
           rgba="0.9 0.05 0.05 1" {_VISUAL_GEOM}/>
-    <camera name="side" pos="0.4 -1.1 0.45" xyaxes="1 0 0 0 0.38 0.92" mode="trackcom"/>
+    <camera name="side" pos="0.1 -0.55 0.3" xyaxes="1 0 0 0 0.5 0.87" mode="trackcom"/>
     <body name="front" pos="{_vec(0, 0, height)}">
       <freejoint name="root"/>
       <site name="torso" pos="0 0 0" size="0.005"/>
-      <geom name="front_shell" type="box" size="{shell}" mass="{twin.segment_mass_kg:.6g}" rgba="0.2 0.45 0.8 1" {_ROBOT_GEOM}/>{legs["LF"]}{legs["RF"]}
+      <geom name="front_shell" type="box" size="{shell}" mass="{twin.segment_mass_kg:.12g}" rgba="0.2 0.45 0.8 1" {_ROBOT_GEOM}/>{legs["LF"]}{legs["RF"]}
       {_servo_box("spine_servo", ax.size_m, ax.mass_kg, _vec(spine_x + ax.size_m[0] / 2, 0, 0), "0.15 0.15 0.15 1")}
       <body name="rear" pos="{_vec(spine_x, 0, 0)}">
         <joint name="{SPINE_JOINT}" axis="0 0 1" {joint_attrs["AX-12A"]}/>
-        <geom name="rear_shell" type="box" size="{shell}" pos="{_vec(rear_centre, 0, 0)}" mass="{twin.segment_mass_kg:.6g}"
+        <geom name="rear_shell" type="box" size="{shell}" pos="{_vec(rear_centre, 0, 0)}" mass="{twin.segment_mass_kg:.12g}"
               rgba="0.2 0.45 0.8 1" {_ROBOT_GEOM}/>{legs["LH"]}{legs["RH"]}
       </body>
     </body>
   </worldbody>
   <equality>
-    <joint name="spine_lock" joint1="{SPINE_JOINT}" polycoef="0 0 0 0 0" active="false"/>
+    <joint name="spine_lock" joint1="{SPINE_JOINT}" polycoef="0 0 0 0 0" solref="0.004 1" active="false"/>
   </equality>
   <actuator>
     {chr(10).join("    " + a for a in actuators).strip()}

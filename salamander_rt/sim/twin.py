@@ -72,6 +72,12 @@ class Twin:
         self.data.qpos[self._root_qpos + 2] -= lowest - 0.002
         mujoco.mj_forward(self.model, self.data)
 
+    def set_joint_state(self, position_rad: NDArray[np.float64], velocity_rad_s: NDArray[np.float64]) -> None:
+        """Overwrite joint angles and speeds (for tests and initial states; never used to drive)."""
+        self.data.qpos[self._qpos] = position_rad
+        self.data.qvel[self._dof] = velocity_rad_s
+        mujoco.mj_forward(self.model, self.data)
+
     def set_goal(self, goal_rad: NDArray[np.float64]) -> None:
         """Servo goal positions (rad, joint-table order), held until the next call."""
         self.data.ctrl[self._act] = goal_rad
@@ -95,18 +101,18 @@ class Twin:
         return bool(self.data.eq_active[self._spine_lock])
 
     def joint_positions_rad(self) -> NDArray[np.float64]:
-        return self.data.qpos[self._qpos].copy()
+        return np.array(self.data.qpos[self._qpos], dtype=np.float64)
 
     def joint_velocities_rad_s(self) -> NDArray[np.float64]:
-        return self.data.qvel[self._dof].copy()
+        return np.array(self.data.qvel[self._dof], dtype=np.float64)
 
     def servo_torques_nm(self) -> NDArray[np.float64]:
         """Motor torque at the output shaft: drive minus back-EMF braking (what load estimates)."""
         damping = self.model.dof_damping[self._dof] * self.data.qvel[self._dof]
-        return np.asarray(self.data.actuator_force[self._act] - damping)
+        return np.array(self.data.actuator_force[self._act] - damping, dtype=np.float64)
 
     def stall_torques_nm(self) -> NDArray[np.float64]:
-        return self._stall.copy()
+        return np.array(self._stall, dtype=np.float64)
 
     def torso_pose(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """World position (m) and orientation quaternion (w, x, y, z) of the front segment."""

@@ -1,0 +1,65 @@
+"""The footfall pattern measured from foot contacts (not from the gait formula).
+
+Input: a ``T × 4`` boolean contact history sampled every control tick, legs in ``LEGS`` order, and
+the gait period in ticks. A *footfall* is a touch-down that follows a real swing — at least
+``min_swing_fraction`` of a cycle without contact — so that a foot skidding or rocking for a few
+ticks during stance is not counted as a step.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from salamander_rt.config import LEGS
+
+
+@dataclass(frozen=True)
+class FootfallPattern:
+    """Measured duty factor and footfall phase of each leg (``LEGS`` order)."""
+
+    duty_factor: dict[str, float]
+    footfall_phase: dict[str, float]
+    """Mean footfall phase relative to the left hind foot's, in [0, 1)."""
+    footfalls: dict[str, int]
+
+    def sequence(self) -> tuple[str, ...]:
+        """Legs ordered by footfall phase after LH: ``("LH", "LF", "RH", "RF")`` for a lateral sequence."""
+        return tuple(sorted(self.footfall_phase, key=lambda leg: self.footfall_phase[leg]))
+
+
+def _circular_mean(phases: NDArray[np.float64]) -> float:
+    angle = np.angle(np.mean(np.exp(2j * np.pi * phases)))
+    return float(angle / (2 * np.pi)) % 1.0
+
+
+def footfall_ticks(contact: NDArray[np.bool_], min_swing_ticks: int) -> NDArray[np.int64]:
+    """Ticks at which one foot touches down after at least ``min_swing_ticks`` in the air."""
+    ticks = []
+    air = 0
+    for t, touching in enumerate(contact):
+        if touching:
+            if air >= min_swing_ticks and t > air:  # a touch-down after a real swing (not the start)
+                ticks.append(t)
+            air = 0
+        else:
+            air += 1
+    return np.asarray(ticks, dtype=np.int64)
+
+
+def measure_footfalls(
+    contacts: NDArray[np.bool_], period_ticks: float, min_swing_fraction: float = 0.1
+) -> FootfallPattern:
+    """Duty factor per leg over whole cycles and each leg's footfall phase relative to LH."""
+    contacts = np.asarray(contacts, dtype=bool)
+    whole = int(math.floor(contacts.shape[0] / period_ticks) * period_ticks)
+    duty = {leg: float(contacts[:whole, i].mean()) for i, leg in enumerate(LEGS)}
+    min_swing = max(1, round(min_swing_fraction * period_ticks))
+    falls = {leg: footfall_ticks(contacts[:, i], min_swing) for i, leg in enumerate(LEGS)}
+    absolute = {leg: _circular_mean(t / period_ticks) if t.size else math.nan for leg, t in falls.items()}
+    reference = absolute["LH"]
+    phase = {leg: (value - reference) % 1.0 for leg, value in absolute.items()}
+    return FootfallPattern(duty, phase, {leg: int(t.size) for leg, t in falls.items()})

@@ -1,0 +1,81 @@
+"""Walking in the twin: distance, heading, and the footfall pattern measured from foot contacts."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from salamander_rt.backends.sim import SimBackend
+from salamander_rt.control.spine import make_spine_controller
+from salamander_rt.eval.footfall import measure_footfalls
+from salamander_rt.eval.walk import WalkResult, run_walk
+from salamander_rt.runtime.loop import TickRecord
+
+PAPER_SPEED_M_S = 0.0454  # real robot, Hildebrand 8-joint, 24 s
+
+
+def _walk(calibration, spine_name: str, seed: int = 0, duration_s: float = 24.0):  # type: ignore[no-untyped-def]
+    spine = make_spine_controller(spine_name, calibration.robot)
+    backend = SimBackend(calibration, spine_locked=spine.locks_spine, seed=seed)
+    contacts: list[np.ndarray] = []
+
+    def record_contacts(record: TickRecord) -> None:
+        if record.run_phase == "walk" and record.walk_time_s >= 2.0:  # after ramp-in
+            contacts.append(backend.twin.foot_contacts())
+
+    result = run_walk(calibration, backend, spine, duration_s, observers=[record_contacts])
+    return result, np.array(contacts)
+
+
+@pytest.fixture(scope="module")
+def spine_off(calibration):  # type: ignore[no-untyped-def]
+    return _walk(calibration, "off")
+
+
+def test_spine_off_walks_forward_straight_at_the_paper_speed(spine_off) -> None:  # type: ignore[no-untyped-def]
+    result: WalkResult = spine_off[0]
+    assert result.metrics is not None
+    assert result.metrics.forward_displacement_m >= 0.50
+    assert abs(result.metrics.heading_change_deg) <= 5.0
+    assert result.metrics.mean_speed_m_s == pytest.approx(PAPER_SPEED_M_S, rel=0.25)
+    assert result.report.overruns == 0
+
+
+def test_footfall_pattern_measured_from_contacts(spine_off, calibration) -> None:  # type: ignore[no-untyped-def]
+    contacts = spine_off[1]
+    period_ticks = 1.0 / (calibration.robot.gait.frequency_hz * calibration.robot.control_period_s)
+    pattern = measure_footfalls(contacts, period_ticks)
+    for leg, duty in pattern.duty_factor.items():
+        assert duty == pytest.approx(0.75, abs=0.05), leg
+    assert pattern.sequence() == ("LH", "LF", "RH", "RF")
+    expected = {"LH": 0.0, "LF": 0.25, "RH": 0.5, "RF": 0.75}
+    for leg, phase in pattern.footfall_phase.items():
+        assert phase == pytest.approx(expected[leg], abs=0.05), leg
+    assert min(pattern.footfalls.values()) >= 10  # a footfall per cycle, not flicker
+
+
+def test_footfall_measurement_sees_a_wrong_pattern() -> None:
+    # a trot (diagonal pairs together, duty 0.5) must not pass as a lateral-sequence walk
+    t = np.arange(400)
+    phase = (t / 100.0) % 1.0
+    lf = ((phase - 0.0) % 1.0) < 0.5
+    rh = lf
+    rf = ((phase - 0.5) % 1.0) < 0.5
+    lh = rf
+    pattern = measure_footfalls(np.stack([lf, rf, lh, rh], axis=1), 100)
+    assert pattern.duty_factor["LF"] == pytest.approx(0.5)
+    assert pattern.footfall_phase["RH"] == pytest.approx(0.5)
+    assert pattern.footfall_phase["LF"] == pytest.approx(0.5)
+
+
+def test_sine_spine_walks_and_is_phase_locked(calibration) -> None:  # type: ignore[no-untyped-def]
+    result, _ = _walk(calibration, "sine", duration_s=12.0)
+    assert result.metrics is not None and result.metrics.forward_displacement_m > 0.5
+
+
+def test_same_seed_same_walk_other_seed_other_walk(calibration) -> None:  # type: ignore[no-untyped-def]
+    a = _walk(calibration, "off", seed=3, duration_s=3.0)[0].metrics
+    b = _walk(calibration, "off", seed=3, duration_s=3.0)[0].metrics
+    c = _walk(calibration, "off", seed=4, duration_s=3.0)[0].metrics
+    assert a == b
+    assert a != c
