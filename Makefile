@@ -27,8 +27,8 @@ bench: install
 	$(BIN)/python bench/sim_speed.py
 
 lint: install
-	$(BIN)/ruff check salamander_rt tests bench
-	$(BIN)/ruff format --check salamander_rt tests bench
+	$(BIN)/ruff check salamander_rt tests bench scripts
+	$(BIN)/ruff format --check salamander_rt tests bench scripts
 	$(BIN)/mypy
 
 clean:

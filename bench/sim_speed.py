@@ -53,7 +53,8 @@ def main() -> None:
         ratio.append(loop_wall / raw_wall)
     print(f"in-process sim, {args.rounds} rounds of {args.duration:g} s walking, {substeps} substeps/tick:")
     print(f"  {'figure':<44}{'median':>10}{'min':>10}{'max':>10}  goal")
-    print(f"  {'sim speed (x real time)':<44}{statistics.median(speed):>10.1f}{min(speed):>10.1f}{max(speed):>10.1f}  >= 50")
+    spread = f"{min(speed):>10.1f}{max(speed):>10.1f}"
+    print(f"  {'sim speed (x real time)':<44}{statistics.median(speed):>10.1f}{spread}  >= 50")
     print(
         f"  {'loop wall time / raw mj_step wall time':<44}{statistics.median(ratio):>10.2f}"
         f"{min(ratio):>10.2f}{max(ratio):>10.2f}  (<= 1.5, issue 8)"

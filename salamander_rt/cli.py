@@ -104,6 +104,10 @@ def _print_result(values: dict[str, object]) -> None:
         f"  {'time to goal':<22}{values['time_to_goal_s']:.2f} s" if reached else f"  {'time to goal':<22}not reached"
     )
     print(f"  {'ticks / overruns':<22}{values['ticks']} / {values['overruns']}")
+    print(
+        f"  {'tick compute p50/p99':<22}{values['compute_p50_us']:.0f} / {values['compute_p99_us']:.0f} us"
+        f"   (wake-up lateness p99 {values['lateness_p99_us']:.0f} us)"
+    )
     show("sim time", "sim_time_s", 1, "s")
     show("wall time", "wall_time_s", 1, "s", ".3f")
 

@@ -10,14 +10,11 @@ from __future__ import annotations
 import dataclasses
 import itertools
 
-import numpy as np
-
 from salamander_rt.backends.sim import SimBackend
 from salamander_rt.config import load_calibration
 from salamander_rt.control.spine import make_spine_controller
-from salamander_rt.eval.footfall import measure_footfalls
+from salamander_rt.eval.footfall import FootContactObserver
 from salamander_rt.eval.walk import run_walk
-from salamander_rt.runtime.loop import TickRecord
 
 PAPER_SPEED_M_S = 0.0454
 
@@ -29,28 +26,27 @@ def main() -> None:
     grid = itertools.product((0.5, 0.6, 0.7), (0.35, 0.45), (0.3, 0.4), (0.0, -0.15))
     for f, ap, ae, e0 in grid:
         gait = dataclasses.replace(
-            base.robot.gait, frequency_hz=f, protraction_amplitude_rad=ap, elevation_amplitude_rad=ae, stance_elevation_rad=e0
+            base.robot.gait,
+            frequency_hz=f,
+            protraction_amplitude_rad=ap,
+            elevation_amplitude_rad=ae,
+            stance_elevation_rad=e0,
         )
         calibration = dataclasses.replace(base, robot=dataclasses.replace(base.robot, gait=gait))
         backend = SimBackend(calibration, spine_locked=True)
-        contacts: list[np.ndarray] = []
-
-        def observe(record: TickRecord, backend: SimBackend = backend) -> None:
-            if record.run_phase == "walk" and record.walk_time_s >= 2.0:
-                contacts.append(backend.twin.foot_contacts())
-
-        metrics = run_walk(calibration, backend, spine, 24.0, observers=[observe]).metrics
+        contacts = FootContactObserver(backend)
+        metrics = run_walk(calibration, backend, spine, 24.0, observers=[contacts]).metrics
         assert metrics is not None
-        duty = measure_footfalls(np.array(contacts), 1.0 / (f * calibration.robot.control_period_s)).duty_factor
+        duty = contacts.pattern(1.0 / (f * calibration.robot.control_period_s)).duty_factor
         ok = (
             abs(metrics.mean_speed_m_s / PAPER_SPEED_M_S - 1) <= 0.25
             and abs(metrics.heading_change_deg) <= 5
             and all(abs(d - 0.75) <= 0.05 for d in duty.values())
         )
-        print(
-            f"{f:>5.2f} {ap:>5.2f} {ae:>5.2f} {e0:>6.2f} {metrics.mean_speed_m_s * 100:>6.2f} "
-            f"{metrics.heading_change_deg:>6.1f} {min(duty.values()):>8.2f} {max(duty.values()):>8.2f}  {'yes' if ok else ''}"
-        )
+        speed = metrics.mean_speed_m_s * 100
+        duty_range = f"{min(duty.values()):>8.2f} {max(duty.values()):>8.2f}"
+        setting = f"{f:>5.2f} {ap:>5.2f} {ae:>5.2f} {e0:>6.2f}"
+        print(f"{setting} {speed:>6.2f} {metrics.heading_change_deg:>6.1f} {duty_range}  {'yes' if ok else ''}")
 
 
 if __name__ == "__main__":

@@ -22,6 +22,7 @@ from salamander_rt.backends.sim import SimBackend
 from salamander_rt.config import LEGS, load_calibration
 from salamander_rt.control.gait import GaitParams, stance_mask
 from salamander_rt.control.spine import make_spine_controller
+from salamander_rt.eval.footfall import FootContactObserver
 from salamander_rt.eval.walk import run_walk
 from salamander_rt.runtime.loop import TickRecord
 
@@ -35,37 +36,48 @@ def main() -> None:
     backend = SimBackend(calibration, spine_locked=True)
     renderer = mujoco.Renderer(backend.twin.model, 360, 640)
     frames: list[np.ndarray] = []
-    contacts: list[np.ndarray] = []
-    times: list[float] = []
+    contacts = FootContactObserver(backend, start_s=10.0)
 
     def observe(record: TickRecord) -> None:
-        if record.run_phase != "walk":
-            return
-        if record.walk_time_s >= 10.0 and len(contacts) < 500:
-            contacts.append(backend.twin.foot_contacts())
-            times.append(record.walk_time_s)
-        if record.tick % 600 == 0:
+        if record.run_phase == "walk" and record.tick % 600 == 0:
             renderer.update_scene(backend.twin.data, camera="side")
             frames.append(renderer.render().copy())
 
-    result = run_walk(calibration, backend, spine, 24.0, observers=[observe])
+    result = run_walk(calibration, backend, spine, 15.0, observers=[observe, contacts])
     strip = np.concatenate(frames[:4], axis=1)
     plt.imsave(OUT / "twin-walk-frames.png", strip)
 
     gait = GaitParams.from_config(calibration.robot.gait)
-    c = np.array(contacts)
-    t = np.array(times)
+    c = np.array(contacts.contacts)
+    t = np.array(contacts.times_s)
     fig, ax = plt.subplots(figsize=(9, 3))
     order = ["LH", "LF", "RH", "RF"]
     for row, leg in enumerate(order):
         i = LEGS.index(leg)
-        ax.fill_between(t, row + 0.05, row + 0.45, where=c[:, i], step="post", color="tab:blue", label="measured contact" if row == 0 else None)
+        ax.fill_between(
+            t,
+            row + 0.05,
+            row + 0.45,
+            where=c[:, i],
+            step="post",
+            color="tab:blue",
+            label="measured contact" if row == 0 else None,
+        )
         commanded = np.array([stance_mask((tt * gait.frequency_hz) % 1.0, gait)[i] for tt in t])
-        ax.fill_between(t, row - 0.45, row - 0.05, where=commanded, step="post", color="tab:gray", alpha=0.6, label="commanded stance" if row == 0 else None)
+        ax.fill_between(
+            t,
+            row - 0.45,
+            row - 0.05,
+            where=commanded,
+            step="post",
+            color="tab:gray",
+            alpha=0.6,
+            label="commanded stance" if row == 0 else None,
+        )
     ax.set_yticks(range(4), order)
     ax.set_xlabel("walk time (s)")
     assert result.metrics is not None
-    ax.set_title(f"spine off, measured in the twin — {result.metrics.forward_displacement_m * 100:.1f} cm in 24 s")
+    ax.set_title("spine off: foot contacts measured in the twin vs the gait's commanded stance")
     ax.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
     fig.savefig(OUT / "gait-diagram.png", dpi=110)

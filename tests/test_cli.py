@@ -37,7 +37,7 @@ def test_run_prints_the_metrics_and_writes_json(tmp_path: Path) -> None:
         assert label in done.stdout
     assert "ticks / overruns      500 / 0" in done.stdout
     values = json.loads(out.read_text())
-    assert JSON_KEYS <= set(values)
+    assert set(values) >= JSON_KEYS
     assert values["ticks"] == 500 and values["overruns"] == 0 and values["reached_goal"] is False
     assert values["forward_displacement_m"] > 0.05
 

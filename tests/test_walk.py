@@ -7,9 +7,8 @@ import pytest
 
 from salamander_rt.backends.sim import SimBackend
 from salamander_rt.control.spine import make_spine_controller
-from salamander_rt.eval.footfall import measure_footfalls
+from salamander_rt.eval.footfall import FootContactObserver, measure_footfalls
 from salamander_rt.eval.walk import WalkResult, run_walk
-from salamander_rt.runtime.loop import TickRecord
 
 PAPER_SPEED_M_S = 0.0454  # real robot, Hildebrand 8-joint, 24 s
 
@@ -17,14 +16,9 @@ PAPER_SPEED_M_S = 0.0454  # real robot, Hildebrand 8-joint, 24 s
 def _walk(calibration, spine_name: str, seed: int = 0, duration_s: float = 24.0):  # type: ignore[no-untyped-def]
     spine = make_spine_controller(spine_name, calibration.robot)
     backend = SimBackend(calibration, spine_locked=spine.locks_spine, seed=seed)
-    contacts: list[np.ndarray] = []
-
-    def record_contacts(record: TickRecord) -> None:
-        if record.run_phase == "walk" and record.walk_time_s >= 2.0:  # after ramp-in
-            contacts.append(backend.twin.foot_contacts())
-
-    result = run_walk(calibration, backend, spine, duration_s, observers=[record_contacts])
-    return result, np.array(contacts)
+    contacts = FootContactObserver(backend, start_s=2.0)  # after the ramp-in
+    result = run_walk(calibration, backend, spine, duration_s, observers=[contacts])
+    return result, np.array(contacts.contacts)
 
 
 @pytest.fixture(scope="module")

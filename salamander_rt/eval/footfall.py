@@ -14,7 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from salamander_rt.backends.sim import SimBackend
 from salamander_rt.config import LEGS
+from salamander_rt.runtime.loop import TickRecord
 
 
 @dataclass(frozen=True)
@@ -63,3 +65,21 @@ def measure_footfalls(
     reference = absolute["LH"]
     phase = {leg: (value - reference) % 1.0 for leg, value in absolute.items()}
     return FootfallPattern(duty, phase, {leg: int(t.size) for leg, t in falls.items()})
+
+
+class FootContactObserver:
+    """A loop observer that samples the twin's foot contacts on every walking tick after ``start_s``."""
+
+    def __init__(self, backend: SimBackend, start_s: float = 2.0) -> None:
+        self.backend = backend
+        self.start_s = start_s
+        self.contacts: list[NDArray[np.bool_]] = []
+        self.times_s: list[float] = []
+
+    def __call__(self, record: TickRecord) -> None:
+        if record.run_phase == "walk" and record.walk_time_s >= self.start_s:
+            self.contacts.append(self.backend.twin.foot_contacts())
+            self.times_s.append(record.walk_time_s)
+
+    def pattern(self, period_ticks: float) -> FootfallPattern:
+        return measure_footfalls(np.array(self.contacts), period_ticks)

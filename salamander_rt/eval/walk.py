@@ -42,11 +42,15 @@ class WalkResult:
 
     def as_dict(self) -> dict[str, object]:
         out: dict[str, object] = dict(self.metrics.as_dict()) if self.metrics else {}
+        timing = self.report.timing
         out.update(
             sim_time_s=self.report.sim_time_s,
             wall_time_s=self.report.wall_time_s,
             ticks=self.report.ticks,
             overruns=self.report.overruns,
+            lateness_p99_us=timing.lateness_p99_us,
+            compute_p50_us=timing.compute_p50_us,
+            compute_p99_us=timing.compute_p99_us,
         )
         return out
 
