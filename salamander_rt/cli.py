@@ -52,6 +52,38 @@ def build_parser() -> argparse.ArgumentParser:
         "--seed", type=int, default=0, metavar="N", help="seed of the twin's initial-state perturbation (default 0)"
     )
     run.add_argument("--json", type=Path, default=None, metavar="PATH", help="also write the metrics as JSON")
+    run.add_argument(
+        "--port", default=None, metavar="PATH", help="dynamixel backend: serial port (overrides robot.toml)"
+    )
+
+    scan = sub.add_parser("scan", help="list the servos that answer on a port (both protocols)")
+    scan.add_argument("--port", required=True, metavar="PATH", help="serial port, e.g. /dev/u2d2")
+    scan.add_argument("--baud", type=int, default=None, help="baud rate (default: the bus's in robot.toml)")
+    scan.add_argument("--max-id", type=int, default=252, help="highest id to ping (default 252)")
+    scan.add_argument("--config", type=Path, default=None, metavar="PATH", help="calibration to compare with")
+
+    emulate = sub.add_parser("emulate", help="serve emulated servos on a pty (hardware-in-the-loop)")
+    emulate.add_argument(
+        "--link",
+        action="append",
+        required=True,
+        metavar="[BUS=]PATH",
+        help="symlink to create for the bus's pty (repeat per bus)",
+    )
+    emulate.add_argument("--config", type=Path, default=None, metavar="PATH", help="calibration folder or robot.toml")
+    mode = emulate.add_mutually_exclusive_group()
+    mode.add_argument(
+        "--physics", dest="physics", action="store_true", default=True, help="servos backed by the twin (default)"
+    )
+    mode.add_argument("--static", dest="physics", action="store_false", help="servos that hold whatever they are told")
+    emulate.add_argument(
+        "--fault", action="append", default=[], metavar="SPEC", help="inject a fault (see docs/hardware.md)"
+    )
+    emulate.add_argument("--latency-ms", type=float, default=1.0, help="USB latency timer model (default 1 ms)")
+    emulate.add_argument("--seed", type=int, default=0, help="seed of the fault injection")
+    emulate.add_argument(
+        "--journal", type=Path, default=None, metavar="PATH", help="write what the servos saw as JSON at exit"
+    )
     return parser
 
 
@@ -75,6 +107,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     options: dict[str, object] = {}
     if args.backend == "sim":
         options = {"spine_locked": spine.locks_spine, "seed": args.seed}
+    elif args.backend == "dynamixel":
+        options = {"port": args.port}
     backend = backend_type(calibration, **options)
     _print_joint_table(calibration)
     pacing = ", real time" if args.realtime else ""
@@ -112,7 +146,77 @@ def _print_result(values: dict[str, object]) -> None:
     show("wall time", "wall_time_s", 1, "s", ".3f")
 
 
-COMMANDS = {"run": _cmd_run}
+def _cmd_scan(args: argparse.Namespace) -> int:
+    from salamander_rt.backends.dxl_scan import compare_with_config, scan_port
+
+    calibration = load_calibration(args.config)
+    baud = args.baud or calibration.robot.buses[0].baud
+    print(f"scanning {args.port} at {baud} baud, ids 0-{args.max_id}, Protocol 2.0 then 1.0 ...", flush=True)
+    found = scan_port(args.port, baud, args.max_id)
+    print(f"  {'proto':<6}{'id':>4}  {'model':<10}{'firmware':>9}{'voltage':>9}{'temp':>7}")
+    for f in found:
+        volts = f"{f.voltage_v:.1f} V" if f.voltage_v is not None else "-"
+        temp = f"{f.temperature_c:.0f} C" if f.temperature_c is not None else "-"
+        print(
+            f"  {f.protocol:<6}{f.servo_id:>4}  {f.model:<10}{f.firmware if f.firmware is not None else '-':>9}{volts:>9}{temp:>7}"
+        )
+    notes = compare_with_config(found, calibration.robot)
+    print(
+        f"{len(found)} servo(s) answered; "
+        + ("matches robot.toml" if not notes else f"{len(notes)} difference(s) from robot.toml:")
+    )
+    for note in notes:
+        print(f"  - {note}")
+    return 0 if not notes else 1
+
+
+def _parse_links(specs: list[str], calibration: Calibration) -> dict[str, Path]:
+    from salamander_rt.errors import ConfigError
+
+    links: dict[str, Path] = {}
+    for spec in specs:
+        bus, sep, path = spec.partition("=")
+        if not sep:
+            if len(calibration.robot.buses) != 1:
+                raise ConfigError("--link", spec, "robot.toml has several buses; write --link BUS=PATH for each")
+            bus, path = calibration.robot.buses[0].name, spec
+        links[bus] = Path(path)
+    return links
+
+
+def _cmd_emulate(args: argparse.Namespace) -> int:
+    from salamander_rt.sim.emulator.faults import parse_faults
+    from salamander_rt.sim.emulator.server import Emulator
+
+    calibration = load_calibration(args.config)
+    emulator = Emulator(
+        calibration,
+        _parse_links(args.link, calibration),
+        physics=args.physics,
+        faults=parse_faults(args.fault),
+        latency_s=args.latency_ms / 1000.0,
+        seed=args.seed,
+    )
+    emulator.install_signals()
+    emulator.open()
+
+    def ready() -> None:
+        for port in emulator.ports:
+            print(
+                f"ready: {port.link} ({port.bus_name}, {len(port.bus.servos)} servos, {'physics' if args.physics else 'static'})",
+                flush=True,
+            )
+
+    try:
+        emulator.serve(ready)
+    finally:
+        if args.journal is not None:
+            emulator.write_journal(args.journal)
+    print("emulator stopped", flush=True)
+    return 0
+
+
+COMMANDS = {"run": _cmd_run, "scan": _cmd_scan, "emulate": _cmd_emulate}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -77,6 +77,20 @@ class SineSpineConfig:
 
 
 @dataclass(frozen=True)
+class DynamixelConfig:
+    """How the ``dynamixel`` backend arms and runs the bus (``[dynamixel]`` in robot.toml)."""
+
+    latency_timer_max_ms: float = 1.0
+    latency_timer_action: str = "refuse"
+    return_delay_time_us: int = 0
+    status_return_level: int = 1
+    torque_limit: float = 1.0
+    stale_budget_ticks: int = 5
+    read_budget_fraction: float = 0.6
+    health_poll_every_ticks: int = 10
+
+
+@dataclass(frozen=True)
 class RobotConfig:
     """Everything in ``robot.toml``."""
 
@@ -87,6 +101,7 @@ class RobotConfig:
     joints: tuple[JointConfig, ...]
     gait: GaitConfig
     sine_spine: SineSpineConfig
+    dynamixel: DynamixelConfig = DynamixelConfig()
 
     @property
     def control_period_s(self) -> float:
@@ -180,8 +195,24 @@ def load_robot(file: Path) -> RobotConfig:
     )
     sine.finish()
     spine.finish()
+    dynamixel = _load_dynamixel(root.optional_table("dynamixel"))
     root.finish()
-    return RobotConfig(file, name, rate, buses, joints, gait, sine_spine)
+    return RobotConfig(file, name, rate, buses, joints, gait, sine_spine, dynamixel)
+
+
+def _load_dynamixel(table: Table) -> DynamixelConfig:
+    config = DynamixelConfig(
+        latency_timer_max_ms=table.number("latency_timer_max_ms", 1.0, minimum=0.0, maximum=255.0),
+        latency_timer_action=table.string("latency_timer_action", "refuse", choices=("refuse", "warn")),
+        return_delay_time_us=table.integer("return_delay_time_us", 0, minimum=0, maximum=508),
+        status_return_level=table.integer("status_return_level", 1, minimum=1, maximum=2),
+        torque_limit=table.number("torque_limit", 1.0, exclusive_minimum=0.0, maximum=1.0),
+        stale_budget_ticks=table.integer("stale_budget_ticks", 5, minimum=0, maximum=1000),
+        read_budget_fraction=table.number("read_budget_fraction", 0.6, exclusive_minimum=0.0, maximum=1.0),
+        health_poll_every_ticks=table.integer("health_poll_every_ticks", 10, minimum=1, maximum=10000),
+    )
+    table.finish()
+    return config
 
 
 def _load_buses(root: Table) -> tuple[BusConfig, ...]:

@@ -95,7 +95,10 @@ def test_run_phases_and_safety_limits(calibration) -> None:  # type: ignore[no-u
     phases = [r.run_phase for r in records]
     assert phases.count("settle") == 50 and phases.count("walk") == 200 and phases.count("stop") == 50
     assert report.ticks == 300 and report.sim_time_s == pytest.approx(3.0)
-    np.testing.assert_allclose(records[0].command.position_rad, 0.0)  # rest pose first
+    first = records[0]
+    np.testing.assert_allclose(first.command.position_rad, first.frame.position_rad, atol=0.01)  # from where it is
+    settle_end = [r for r in records if r.run_phase == "settle"][-1]
+    np.testing.assert_allclose(settle_end.command.position_rad, 0.0, atol=1e-12)  # to the rest pose
     np.testing.assert_allclose(records[-1].command.position_rad, 0.0, atol=1e-12)  # and last
     lows = np.array([j.min_rad for j in calibration.robot.joints])
     highs = np.array([j.max_rad for j in calibration.robot.joints])

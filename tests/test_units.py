@@ -7,8 +7,21 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from salamander_rt.servos.specs import RAD_PER_TICK
-from salamander_rt.servos.units import quantize_rad, rad_to_ticks, ticks_to_rad
+from salamander_rt.servos.specs import RAD_PER_TICK, SPEED_RAD_S_PER_UNIT
+from salamander_rt.servos.units import (
+    decode_signed_10bit,
+    encode_signed_10bit,
+    load_estimate_to_raw,
+    load_raw_to_estimate,
+    quantize_rad,
+    rad_to_ticks,
+    speed_rad_s_to_raw,
+    speed_raw_to_rad_s,
+    temperature_raw_to_c,
+    ticks_to_rad,
+    voltage_raw_to_v,
+    voltage_v_to_raw,
+)
 
 
 def test_centre_and_ends() -> None:
@@ -29,3 +42,33 @@ def test_quantization_error_is_at_most_half_a_tick(angle: float) -> None:
 
 def test_sign_flips_direction() -> None:
     assert rad_to_ticks(0.1, sign=-1) < 512 < rad_to_ticks(0.1, sign=1)
+
+
+@given(st.integers(-1023, 1023))
+def test_signed_10bit_round_trip(value: int) -> None:
+    raw = encode_signed_10bit(value)
+    assert 0 <= raw <= 2047
+    assert decode_signed_10bit(raw) == value
+
+
+def test_direction_bit_means_clockwise() -> None:
+    assert decode_signed_10bit(1024 + 100) == -100
+    assert decode_signed_10bit(100) == 100
+    assert encode_signed_10bit(-5000) == 2047  # saturates
+
+
+@given(st.floats(-11.8, 11.8), st.sampled_from([-1, 1]))  # 1023 units ≈ 11.9 rad/s
+def test_speed_round_trip_within_one_unit(speed: float, sign: int) -> None:
+    back = speed_raw_to_rad_s(speed_rad_s_to_raw(speed, sign), sign)
+    assert abs(back - speed) <= SPEED_RAD_S_PER_UNIT / 2 + 1e-12
+
+
+@given(st.floats(-1.0, 1.0), st.sampled_from([-1, 1]))
+def test_load_estimate_round_trip(load: float, sign: int) -> None:
+    assert abs(load_raw_to_estimate(load_estimate_to_raw(load, sign), sign) - load) <= 0.0005 + 1e-12
+
+
+def test_voltage_and_temperature() -> None:
+    assert voltage_raw_to_v(74) == pytest.approx(7.4)
+    assert voltage_v_to_raw(11.1) == 111
+    assert temperature_raw_to_c(45) == 45.0

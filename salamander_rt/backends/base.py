@@ -82,6 +82,10 @@ class Backend(ABC):
                 self._close()
             self.state = State.CLOSED
 
+    def stats(self) -> dict[str, object]:
+        """Counters worth reporting at the end of a run (retries, stale reads, …); none by default."""
+        return {}
+
     def mocap(self) -> MocapSource | None:
         """A motion-capture source this backend provides (the twin's truth in sim), if any."""
         return None

@@ -11,6 +11,8 @@ field                    unit       meaning
                                     maximum torque, −1…1 — an *estimate* from motor
                                     current/PWM, not a torque sensor
 ``stale``                bool       no fresh reply for this joint in this read
+``voltage_v``            V          last polled supply voltage (optional, NaN = not yet)
+``temperature_c``        °C         last polled temperature (optional)
 =======================  =========  =====================================================
 """
 
@@ -31,6 +33,9 @@ class SensorFrame:
     velocity_rad_s: NDArray[np.float64]
     load_estimate: NDArray[np.float64]
     stale: NDArray[np.bool_]
+    voltage_v: NDArray[np.float64] | None = None
+    """Last polled supply voltage per servo (NaN until polled); ``None`` if the backend has none."""
+    temperature_c: NDArray[np.float64] | None = None
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,7 @@ from salamander_rt.errors import BackendError
 
 BACKENDS: dict[str, str] = {
     "sim": "salamander_rt.backends.sim:SimBackend",
+    "dynamixel": "salamander_rt.backends.dynamixel:DynamixelBackend",
 }
 """name → ``module:Class``."""
 

@@ -4,14 +4,13 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from salamander_rt.backends.base import Backend
 from salamander_rt.config import Calibration
 from salamander_rt.control.spine import SpineController
-from salamander_rt.errors import BackendError
 from salamander_rt.eval.metrics import RunMetrics, trajectory_metrics
 from salamander_rt.runtime.clock import Clock, MonotonicClock, SimClock
 from salamander_rt.runtime.loop import ControlLoop, RunReport, TickRecord
@@ -39,6 +38,7 @@ class TrajectoryObserver:
 class WalkResult:
     metrics: RunMetrics | None
     report: RunReport
+    backend_stats: dict[str, object] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, object]:
         out: dict[str, object] = dict(self.metrics.as_dict()) if self.metrics else {}
@@ -51,15 +51,15 @@ class WalkResult:
             lateness_p99_us=timing.lateness_p99_us,
             compute_p50_us=timing.compute_p50_us,
             compute_p99_us=timing.compute_p99_us,
+            backend=self.backend_stats,
         )
         return out
 
 
 def make_clock(backend: Backend, realtime: bool) -> Clock:
-    if realtime:
+    """Wall-clock pacing when asked for or when the backend is real hardware; simulated time otherwise."""
+    if realtime or not backend.supports_lockstep:
         return MonotonicClock()
-    if not backend.supports_lockstep:
-        raise BackendError(f"the {backend.name} backend runs in real time only; add --realtime")
     return SimClock()
 
 
@@ -83,6 +83,7 @@ def run_walk(
     with backend:
         loop = ControlLoop(backend, make_clock(backend, realtime), calibration.robot, spine, observer=observe)
         report = loop.run(duration_s)
+        stats = backend.stats()
     metrics = None
     if len(trajectory.times_s) > 1:
         cycle = max(1, round(1.0 / (loop.gait.frequency_hz * loop.period_s)))
@@ -93,4 +94,4 @@ def run_walk(
             (calibration.twin.target_distance_m, 0.0),
             cycle,
         )
-    return WalkResult(metrics, report)
+    return WalkResult(metrics, report, stats)

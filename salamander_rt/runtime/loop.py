@@ -19,6 +19,7 @@ still answers, then torque off), then re-raise. The loop never imports a vendor 
 
 from __future__ import annotations
 
+import gc
 import logging
 import math
 import time
@@ -104,10 +105,13 @@ class ControlLoop:
     def run(self, walk_duration_s: float) -> RunReport:
         """Settle, walk for ``walk_duration_s``, stop safely; torque is off when this returns or raises."""
         wall_start = time.perf_counter()
-        self._timer.origin_s = self.clock.now()
+        gc.collect()
+        gc.freeze()  # start-up objects are permanent; collections in the loop stay short
         self.backend.enable_torque()
         try:
-            self._hold(self.schedule.settle_s, "settle")
+            measured = self.backend.read().position_rad
+            self._timer.origin_s = self.clock.now()  # the grid starts once the robot is armed
+            self._settle(measured)
             self._walk(walk_duration_s)
             self._ramp_to_rest()
         except BaseException as exc:
@@ -133,9 +137,11 @@ class ControlLoop:
         while self._slot < start + count:
             yield self._slot - start, count
 
-    def _hold(self, duration_s: float, run_phase: str) -> None:
-        for _ in self._due(duration_s):
-            self._step(run_phase, weight=0.0, hold=self._rest)
+    def _settle(self, measured_rad: NDArray[np.float64]) -> None:
+        """From wherever the joints are to the rest pose, a cosine ramp over ``settle_s``."""
+        start = np.clip(measured_rad, self.safety.min_rad, self.safety.max_rad)
+        for index, count in self._due(self.schedule.settle_s):
+            self._step("settle", weight=0.5 + 0.5 * math.cos(math.pi * min(1.0, 2.0 * (index + 1) / count)), hold=start)
 
     def _walk(self, duration_s: float) -> None:
         ramp_s = self.schedule.ramp_in_s

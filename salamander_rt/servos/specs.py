@@ -86,3 +86,6 @@ SERVO_MODELS: dict[str, ServoModelSpec] = {spec.name: spec for spec in (XL320, A
 
 PROTOCOL1_FORBIDDEN_ID = 253
 """A Protocol 2.0 header (FF FF FD 00) reads as ID 0xFD to a Protocol 1.0 device."""
+
+MAX_TORQUE_UNITS = 1023
+"""Max Torque / Torque Limit registers: 1023 = 100 % of the stall torque."""

@@ -2,6 +2,10 @@
 
 ``angle_rad = sign * (tick - 512) * RAD_PER_TICK + zero_offset_rad`` where ``sign`` and
 ``zero_offset_rad`` come from the joint's calibration. Works on scalars and numpy arrays.
+
+Speed and load registers hold a 10-bit magnitude and the direction in bit 10 (set = CW, i.e. towards
+lower ticks); the signed value is then scaled by the unit and the calibration sign. Load is an
+*estimate* of the output torque as a fraction of the maximum (0.1 % per unit), not a measurement.
 """
 
 from __future__ import annotations
@@ -9,7 +13,18 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from salamander_rt.servos.specs import CENTER_TICK, POSITION_TICKS, RAD_PER_TICK
+from salamander_rt.servos.specs import (
+    CENTER_TICK,
+    LOAD_FRACTION_PER_UNIT,
+    POSITION_TICKS,
+    RAD_PER_TICK,
+    SPEED_RAD_S_PER_UNIT,
+)
+
+DIRECTION_BIT = 1 << 10
+"""Present speed/load: bit 10 set = clockwise (decreasing ticks); bits 0–9 the magnitude."""
+
+MAGNITUDE_MASK = DIRECTION_BIT - 1
 
 
 def ticks_to_rad(ticks: ArrayLike, sign: ArrayLike = 1.0, zero_offset_rad: ArrayLike = 0.0) -> NDArray[np.float64]:
@@ -29,3 +44,46 @@ def rad_to_ticks(angle_rad: ArrayLike, sign: ArrayLike = 1.0, zero_offset_rad: A
 def quantize_rad(angle_rad: ArrayLike, sign: ArrayLike = 1.0, zero_offset_rad: ArrayLike = 0.0) -> NDArray[np.float64]:
     """Round an angle to what the servo can represent (one tick ≈ 0.293°)."""
     return ticks_to_rad(rad_to_ticks(angle_rad, sign, zero_offset_rad), sign, zero_offset_rad)
+
+
+def decode_signed_10bit(raw: int) -> int:
+    """Speed/load register value → signed units (+ = CCW, towards higher ticks)."""
+    magnitude = raw & MAGNITUDE_MASK
+    return -magnitude if raw & DIRECTION_BIT else magnitude
+
+
+def encode_signed_10bit(value: int) -> int:
+    """Signed units → register value with the direction bit; the magnitude saturates at 1023."""
+    magnitude = min(abs(int(value)), MAGNITUDE_MASK)
+    return magnitude | DIRECTION_BIT if value < 0 else magnitude
+
+
+def speed_raw_to_rad_s(raw: int, sign: float = 1.0) -> float:
+    return sign * decode_signed_10bit(raw) * SPEED_RAD_S_PER_UNIT
+
+
+def speed_rad_s_to_raw(speed_rad_s: float, sign: float = 1.0) -> int:
+    return encode_signed_10bit(round(sign * speed_rad_s / SPEED_RAD_S_PER_UNIT))
+
+
+def load_raw_to_estimate(raw: int, sign: float = 1.0) -> float:
+    """Present load register → load estimate (signed fraction of maximum torque)."""
+    return sign * decode_signed_10bit(raw) * LOAD_FRACTION_PER_UNIT
+
+
+def load_estimate_to_raw(load_estimate: float, sign: float = 1.0) -> int:
+    return encode_signed_10bit(round(sign * load_estimate / LOAD_FRACTION_PER_UNIT))
+
+
+def voltage_raw_to_v(raw: int) -> float:
+    """Present voltage register (0.1 V units) → volts."""
+    return raw * 0.1
+
+
+def voltage_v_to_raw(voltage_v: float) -> int:
+    return max(0, min(255, round(voltage_v * 10.0)))
+
+
+def temperature_raw_to_c(raw: int) -> float:
+    """Present temperature register (1 °C units) → °C."""
+    return float(raw)

@@ -85,12 +85,22 @@ class Twin:
     def step(self, n_steps: int) -> None:
         mujoco.mj_step(self.model, self.data, nstep=n_steps)
 
-    def set_torque_enabled(self, enabled: bool) -> None:
-        """Torque off: no drive and no back-EMF braking (windings open); gear friction stays."""
-        self.model.actuator_gainprm[self._act, 0] = self._gain if enabled else 0.0
-        self.model.actuator_biasprm[self._act, 1] = -self._gain if enabled else 0.0
-        self.model.dof_damping[self._dof] = self._damping if enabled else 0.0
-        self.torque_enabled = enabled
+    def set_torque_enabled(self, enabled: bool | NDArray[np.bool_]) -> None:
+        """Torque off: no drive and no back-EMF braking (windings open); gear friction stays.
+
+        ``enabled`` is one flag for every servo or one per joint (joint-table order)."""
+        mask = np.broadcast_to(np.asarray(enabled, dtype=bool), self._gain.shape)
+        gain = np.where(mask, self._gain, 0.0)
+        self.model.actuator_gainprm[self._act, 0] = gain
+        self.model.actuator_biasprm[self._act, 1] = -gain
+        self.model.dof_damping[self._dof] = np.where(mask, self._damping, 0.0)
+        self.torque_enabled = bool(mask.all())
+
+    def set_torque_limit(self, fraction: NDArray[np.float64]) -> None:
+        """Cap each servo's torque at ``fraction`` (0–1) of its stall torque (the Torque Limit register)."""
+        limit = self._stall * np.clip(fraction, 0.0, 1.0)
+        self.model.actuator_forcerange[self._act, 0] = -limit
+        self.model.actuator_forcerange[self._act, 1] = limit
 
     def set_spine_locked(self, locked: bool) -> None:
         """Lock the spine straight: the paper's 8-joint configuration."""

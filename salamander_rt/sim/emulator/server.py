@@ -1,0 +1,254 @@
+"""The emulator process: servos on pseudo-terminals, served until SIGTERM/SIGINT.
+
+One pty per bus. The slave end is put in raw mode and a symlink ``PATH → /dev/pts/N`` is created
+only once the emulator is ready to answer, so ``PATH`` is a port name the SDK can open. A single
+thread multiplexes the ptys with ``select``, steps the twin to the wall clock, fires timed faults and
+writes scheduled replies; at exit it removes the links and writes the journal (JSON) if asked.
+"""
+
+from __future__ import annotations
+
+import gc
+import json
+import logging
+import os
+import select
+import signal
+import time
+import tty
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from types import FrameType
+
+from salamander_rt.config import Calibration
+from salamander_rt.errors import ConfigError
+from salamander_rt.servos.tables import TABLES
+from salamander_rt.sim.emulator.bus import EmulatedBus
+from salamander_rt.sim.emulator.faults import FaultPlan
+from salamander_rt.sim.emulator.links import PhysicsLink, StaticLink
+from salamander_rt.sim.emulator.servo import EmulatedServo
+
+log = logging.getLogger(__name__)
+
+IDLE_WAKE_S = 0.001
+"""Longest sleep between wake-ups (physics is stepped at least this often)."""
+
+
+@dataclass
+class _Port:
+    bus_name: str
+    link: Path
+    bus: EmulatedBus
+    master: int = -1
+    slave: int = -1
+
+
+class Emulator:
+    """All buses of one robot, with the twin (``physics=True``) or static servos behind them."""
+
+    def __init__(
+        self,
+        calibration: Calibration,
+        links: dict[str, Path],
+        *,
+        physics: bool = True,
+        faults: FaultPlan | None = None,
+        latency_s: float = 0.001,
+        seed: int = 0,
+    ) -> None:
+        robot = calibration.robot
+        unknown = sorted(set(links) - {b.name for b in robot.buses})
+        if unknown:
+            raise ConfigError("--link", unknown[0], f"no such bus; buses: {', '.join(b.name for b in robot.buses)}")
+        self.faults = faults or FaultPlan()
+        self.start_s = time.monotonic()
+        self.unplugged_at_s: float | None = None
+        self.max_oversleep_s = 0.0
+        """Longest the process slept past its wake-up time (scheduling delays show here)."""
+        self._stop = False
+        servos: list[tuple[str, EmulatedServo]] = []
+        by_bus: dict[str, list[EmulatedServo]] = {name: [] for name in links}
+        for joint in robot.joints:
+            if joint.bus not in links or joint.servo_id in self.faults.missing:
+                continue
+            servo = EmulatedServo(TABLES[joint.servo.name], joint.servo_id)
+            supply = calibration.twin.servos[joint.servo.name].supply_v
+            servo.voltage_v = supply
+            servos.append((joint.name, servo))
+            by_bus[joint.bus].append(servo)
+            if joint.servo_id in self.faults.duplicates:
+                twin_servo = EmulatedServo(TABLES[joint.servo.name], joint.servo_id)
+                twin_servo.voltage_v = supply
+                by_bus[joint.bus].append(twin_servo)
+        self.servos = servos
+        self.link: PhysicsLink | StaticLink = (
+            PhysicsLink(calibration, servos, self.start_s) if physics else StaticLink(servos)
+        )
+        baud = {b.name: b.baud for b in robot.buses}
+        self.ports = [
+            _Port(
+                name,
+                Path(path),
+                EmulatedBus(
+                    by_bus[name],
+                    baud=baud[name],
+                    latency_s=latency_s,
+                    faults=self.faults,
+                    seed=seed,
+                    before_read=self.link.refresh,
+                    after_write=self.link.written,
+                ),
+            )
+            for name, path in links.items()
+        ]
+        self._events = list(self.faults.events)
+        self.armed_at_s: float | None = None
+
+    # -- lifecycle ------------------------------------------------------------------------------------
+    def open(self) -> None:
+        """Create the ptys and, last, the symlinks (an existing non-symlink path is an error)."""
+        for port in self.ports:
+            if port.link.exists() and not port.link.is_symlink():
+                raise ConfigError("--link", str(port.link), "exists and is not a symlink; choose another path")
+            port.master, port.slave = os.openpty()
+            tty.setraw(port.slave)
+            os.set_blocking(port.master, False)
+            target = os.ttyname(port.slave)
+            tmp = port.link.with_name(port.link.name + ".tmp")
+            tmp.unlink(missing_ok=True)
+            tmp.symlink_to(target)
+            tmp.replace(port.link)  # atomic: the link appears only when it works
+            log.info("bus %s: %s -> %s", port.bus_name, port.link, target)
+
+    def stop(self, *_: object) -> None:
+        self._stop = True
+
+    def serve(self, ready: Callable[[], None] | None = None) -> None:
+        """Serve until :meth:`stop` (or SIGTERM/SIGINT when installed via :meth:`install_signals`)."""
+        gc.collect()
+        gc.freeze()  # everything built so far is permanent: keep the collector's pauses short
+        self.start_s = time.monotonic()
+        self.link.start(self.start_s)
+        if ready is not None:
+            ready()
+        try:
+            while not self._stop:
+                self._wake(self._timeout())
+        finally:
+            self.close()
+
+    def install_signals(self) -> None:
+        def handler(signum: int, frame: FrameType | None) -> None:
+            self.stop()
+
+        signal.signal(signal.SIGTERM, handler)
+        signal.signal(signal.SIGINT, handler)
+
+    def close(self) -> None:
+        for port in self.ports:
+            self._close_port(port)
+
+    def _close_port(self, port: _Port) -> None:
+        if port.link.is_symlink():
+            port.link.unlink(missing_ok=True)
+        for fd in (port.master, port.slave):
+            if fd >= 0:
+                os.close(fd)
+        port.master = port.slave = -1
+
+    # -- the event loop ---------------------------------------------------------------------------------
+    def _timeout(self) -> float:
+        now = time.monotonic()
+        deadlines = [d for p in self.ports if (d := p.bus.next_due_s()) is not None]
+        if self._events and self.armed_at_s is not None:
+            deadlines.append(self.armed_at_s + self._events[0].at_s)
+        soonest = min(deadlines, default=now + IDLE_WAKE_S)
+        return max(0.0, min(soonest - now, IDLE_WAKE_S))
+
+    def _wake(self, timeout_s: float) -> None:
+        before = time.monotonic()
+        fds = [p.master for p in self.ports if p.master >= 0]
+        readable: list[int] = []
+        if fds:
+            readable = select.select(fds, [], [], timeout_s)[0]
+        else:  # unplugged: nothing to serve, physics goes on
+            time.sleep(timeout_s)
+        now = time.monotonic()
+        overslept = now - before - timeout_s
+        if overslept > self.max_oversleep_s:
+            self.max_oversleep_s = overslept
+        self.link.advance(now)
+        for port in self.ports:
+            if port.master in readable:
+                try:
+                    data = os.read(port.master, 4096)
+                except (BlockingIOError, OSError):
+                    data = b""
+                if data:
+                    port.bus.receive(data, now)
+                    log.debug("rx %d bytes at %.6f, next reply due %s", len(data), now, port.bus.next_due_s())
+        self._fire_events(now)
+        for port in self.ports:
+            out = port.bus.pop_due(time.monotonic())
+            if out:
+                log.debug("tx %d bytes at %.6f", len(out), time.monotonic())
+            if out and port.master >= 0:
+                try:
+                    os.write(port.master, out)
+                except OSError:
+                    pass
+
+    def _note_arming(self, now: float) -> None:
+        if self.armed_at_s is None and any(servo.torque_enabled for _, servo in self.servos):
+            self.armed_at_s = now
+            for port in self.ports:
+                port.bus.armed_at_s = now
+            log.info("armed at %.3f s", now - self.start_s)
+
+    def _fire_events(self, now: float) -> None:
+        self._note_arming(now)
+        while self._events and self.armed_at_s is not None and now - self.armed_at_s >= self._events[0].at_s:
+            event = self._events.pop(0)
+            log.info("fault %.3f s after arming: %s", now - self.armed_at_s, event)
+            for _, servo in self.servos:
+                if event.servo_id is not None and servo.servo_id != event.servo_id:
+                    continue
+                if event.kind == "alarm":
+                    servo.raise_alarm(event.alarm)
+                    self.link.written(servo)
+                elif event.kind == "sag":
+                    servo.set_supply_voltage(event.voltage_v)
+                    self.link.written(servo)
+            if event.kind == "unplug":
+                self.unplugged_at_s = now - self.armed_at_s
+                for port in self.ports:
+                    self._close_port(port)
+
+    # -- what happened ----------------------------------------------------------------------------------
+    def journal(self) -> dict[str, object]:
+        return {
+            "wall_time_s": time.monotonic() - self.start_s,
+            "max_oversleep_ms": self.max_oversleep_s * 1000,
+            "unplugged_at_s": self.unplugged_at_s,
+            "faults": self.faults.specs,
+            "armed_at_s": None if self.armed_at_s is None else self.armed_at_s - self.start_s,
+            "link": self.link.summary(),
+            "buses": {p.bus_name: asdict(p.bus.stats) for p in self.ports},
+            "servos": [
+                {
+                    "joint": joint,
+                    "id": servo.servo_id,
+                    "model": servo.table.model,
+                    "torque_enabled": servo.torque_enabled,
+                    **asdict(servo.journal),
+                }
+                for joint, servo in self.servos
+            ],
+        }
+
+    def write_journal(self, path: Path) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(json.dumps(self.journal(), indent=2) + "\n", encoding="utf-8")
+        tmp.replace(path)
