@@ -25,6 +25,7 @@ test: install
 
 bench: install
 	$(BIN)/python bench/sim_speed.py
+	$(BIN)/python bench/bus_time.py
 
 lint: install
 	$(BIN)/ruff check salamander_rt tests bench scripts

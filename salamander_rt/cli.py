@@ -157,9 +157,8 @@ def _cmd_scan(args: argparse.Namespace) -> int:
     for f in found:
         volts = f"{f.voltage_v:.1f} V" if f.voltage_v is not None else "-"
         temp = f"{f.temperature_c:.0f} C" if f.temperature_c is not None else "-"
-        print(
-            f"  {f.protocol:<6}{f.servo_id:>4}  {f.model:<10}{f.firmware if f.firmware is not None else '-':>9}{volts:>9}{temp:>7}"
-        )
+        firmware = str(f.firmware) if f.firmware is not None else "-"
+        print(f"  {f.protocol:<6}{f.servo_id:>4}  {f.model:<10}{firmware:>9}{volts:>9}{temp:>7}")
     notes = compare_with_config(found, calibration.robot)
     print(
         f"{len(found)} servo(s) answered; "
@@ -200,10 +199,12 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
     emulator.install_signals()
     emulator.open()
 
+    mode = "physics" if args.physics else "static"
+
     def ready() -> None:
         for port in emulator.ports:
             print(
-                f"ready: {port.link} ({port.bus_name}, {len(port.bus.servos)} servos, {'physics' if args.physics else 'static'})",
+                f"ready: {port.link} ({port.bus_name}, {len(port.bus.servos)} servos, {mode})",
                 flush=True,
             )
 

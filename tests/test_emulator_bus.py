@@ -37,7 +37,10 @@ def test_manual_ping_example_gets_the_xl320_reply() -> None:
 
 def test_protocol1_ping_and_model_read_as_the_sdk_sends_them() -> None:
     bus = make_bus()
-    replies = exchange(bus, p1.encode_instruction(10, p1.Instruction.PING) + p1.encode_instruction(10, p1.Instruction.READ, bytes([0, 2])))
+    replies = exchange(
+        bus,
+        p1.encode_instruction(10, p1.Instruction.PING) + p1.encode_instruction(10, p1.Instruction.READ, bytes([0, 2])),
+    )
     assert [(proto, pkt.params) for proto, pkt in replies] == [(1, b""), (1, (12).to_bytes(2, "little"))]  # type: ignore[attr-defined]
 
 

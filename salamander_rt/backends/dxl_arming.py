@@ -112,7 +112,7 @@ def check_presence(links: list[ServoLink]) -> list[str]:
     return problems
 
 
-def _read_value(link: ServoLink, name: Field) -> int | None:
+def read_value(link: ServoLink, name: Field) -> int | None:
     reg = link.table[name]
     for _ in range(ARMING_ATTEMPTS):
         reply = link.bus.read(link.protocol, link.servo_id, reg.address, reg.size)
@@ -123,12 +123,12 @@ def _read_value(link: ServoLink, name: Field) -> int | None:
 
 def _ensure(link: ServoLink, name: Field, value: int, problems: list[str]) -> None:
     """Write ``value`` only if the servo holds another (EEPROM wears), then read it back."""
-    if _read_value(link, name) == value:
+    if read_value(link, name) == value:
         return
     link.write(name, value)
     if name is Field.STATUS_RETURN_LEVEL:
         link.status_return_level = value
-    back = _read_value(link, name)
+    back = read_value(link, name)
     if back != value:
         problems.append(f"{link.label()}: writing {name.name} = {value} did not take (read back {back})")
 
@@ -136,7 +136,7 @@ def _ensure(link: ServoLink, name: Field, value: int, problems: list[str]) -> No
 def read_status_return_levels(links: list[ServoLink]) -> None:
     """Learn whether each servo answers writes; a servo at level 0 does not even answer reads."""
     for link in links:
-        level = _read_value(link, Field.STATUS_RETURN_LEVEL)
+        level = read_value(link, Field.STATUS_RETURN_LEVEL)
         link.status_return_level = 0 if level is None else level
 
 
@@ -161,7 +161,11 @@ def check_angle_limits(links: list[ServoLink]) -> list[str]:
         j = link.joint
         cw_reg, ccw_reg = link.table[Field.CW_ANGLE_LIMIT], link.table[Field.CCW_ANGLE_LIMIT]
         reply = next(
-            (r for _ in range(ARMING_ATTEMPTS) if (r := link.bus.read(link.protocol, link.servo_id, cw_reg.address, 4))),
+            (
+                r
+                for _ in range(ARMING_ATTEMPTS)
+                if (r := link.bus.read(link.protocol, link.servo_id, cw_reg.address, 4))
+            ),
             None,
         )
         if reply is None:

@@ -9,7 +9,9 @@ stale; here every reply that arrives is kept, whatever its order.
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import termios
 import time
 from dataclasses import dataclass
 
@@ -20,6 +22,9 @@ from salamander_rt.backends.dxl_port import MonotonicPortHandler
 from salamander_rt.errors import BackendError
 
 log = logging.getLogger(__name__)
+
+IO_ERRORS = (serial.SerialException, OSError, termios.error)
+"""What the port raises when the adapter goes away (termios.error is not an OSError)."""
 
 P2_ID, P2_ERROR, P2_DATA = 4, 8, 9
 """Byte offsets in a Protocol 2.0 status packet (the SDK's PKT_ID, PKT_ERROR, PKT_PARAMETER0 + 1)."""
@@ -47,7 +52,7 @@ class DxlBus:
     def open(self) -> None:
         try:
             opened = self.port.openPort() and self.port.setBaudRate(self.baud)
-        except (serial.SerialException, OSError) as exc:
+        except IO_ERRORS as exc:
             raise BackendError(
                 f"cannot open {self.port_name} (bus {self.name}): {exc}; is the U2D2 plugged in?"
             ) from None
@@ -56,15 +61,14 @@ class DxlBus:
 
     def close(self) -> None:
         if self.port.is_open:
-            try:
+            with contextlib.suppress(*IO_ERRORS):
                 self.port.closePort()
-            except (serial.SerialException, OSError):
-                pass
 
     def handler(self, protocol: int) -> PacketHandler:
         return self.p1 if protocol == 1 else self.p2
 
     def _io(self, what: str) -> BackendError:
+        self.port.is_using = False  # an exception mid-transaction must not leave the port "busy"
         return BackendError(f"bus {self.name} ({self.port_name}): {what} — the adapter is gone (unplugged?)")
 
     # -- single transactions ---------------------------------------------------------------------------
@@ -72,7 +76,7 @@ class DxlBus:
         """Model number of the servo at ``servo_id``, or ``None`` if nothing answered."""
         try:
             model, result, _ = self.handler(protocol).ping(self.port, servo_id)
-        except (serial.SerialException, OSError) as exc:
+        except IO_ERRORS as exc:
             raise self._io(str(exc)) from None
         self.transactions += 1
         return int(model) if result == COMM_SUCCESS else None
@@ -85,13 +89,13 @@ class DxlBus:
             if waiting:
                 self.port.clearPort()
             return waiting
-        except (serial.SerialException, OSError) as exc:
+        except IO_ERRORS as exc:
             raise self._io(str(exc)) from None
 
     def read(self, protocol: int, servo_id: int, address: int, length: int) -> Reply | None:
         try:
             data, result, error = self.handler(protocol).readTxRx(self.port, servo_id, address, length)
-        except (serial.SerialException, OSError) as exc:
+        except IO_ERRORS as exc:
             raise self._io(str(exc)) from None
         self.transactions += 1
         if result != COMM_SUCCESS or len(data) != length:
@@ -106,7 +110,7 @@ class DxlBus:
             return
         try:
             result, _ = self.handler(protocol).writeTxRx(self.port, servo_id, address, len(data), list(data))
-        except (serial.SerialException, OSError) as exc:
+        except IO_ERRORS as exc:
             raise self._io(str(exc)) from None
         self.transactions += 1
         if result != COMM_SUCCESS:
@@ -116,7 +120,7 @@ class DxlBus:
         """A write that expects no status (Status Return Level 1, or broadcast)."""
         try:
             result = self.handler(protocol).writeTxOnly(self.port, servo_id, address, len(data), list(data))
-        except (serial.SerialException, OSError) as exc:
+        except IO_ERRORS as exc:
             raise self._io(str(exc)) from None
         self.transactions += 1
         if result != COMM_SUCCESS:
@@ -129,7 +133,7 @@ class DxlBus:
             group.addParam(servo_id, list(int(value).to_bytes(size, "little")))
         try:
             result = group.txPacket()
-        except (serial.SerialException, OSError) as exc:
+        except IO_ERRORS as exc:
             raise self._io(str(exc)) from None
         self.transactions += 1
         if result != COMM_SUCCESS:
@@ -154,7 +158,7 @@ class DxlBus:
                 servo_id = packet[P2_ID]
                 if servo_id in wanted and len(packet) >= P2_DATA + length + 2:
                     replies[servo_id] = Reply(bytes(packet[P2_DATA : P2_DATA + length]), int(packet[P2_ERROR]))
-        except (serial.SerialException, OSError) as exc:
+        except IO_ERRORS as exc:
             raise self._io(str(exc)) from None
         self.failures += len(wanted) - len(replies)
         return replies

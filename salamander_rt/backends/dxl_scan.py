@@ -72,7 +72,8 @@ def compare_with_config(found: list[FoundServo], robot: RobotConfig) -> list[str
             )
         elif servo.model_number != joint.servo.model_number:
             notes.append(
-                f"wrong model: {joint.name} at id {joint.servo_id} is a {servo.model}, robot.toml says {joint.servo.name}"
+                f"wrong model: {joint.name} at id {joint.servo_id} is a {servo.model}, "
+                f"robot.toml says {joint.servo.name}"
             )
     for key, servo in sorted(by_key.items()):
         if key not in expected:

@@ -27,6 +27,7 @@ from salamander_rt.backends.dxl_arming import (
     configure,
     make_links,
     read_status_return_levels,
+    read_value,
     refuse,
     torque_off,
 )
@@ -63,7 +64,8 @@ class DynamixelBackend(Backend):
             if len(bus_configs) != 1:
                 names = ", ".join(b.name for b in bus_configs)
                 raise BackendError(
-                    f"--port names one port but robot.toml has {len(bus_configs)} buses ({names}); set their ports there"
+                    f"--port names one port but robot.toml has {len(bus_configs)} buses ({names}); "
+                    "set their ports there"
                 )
             bus_configs = [
                 type(bus_configs[0])(bus_configs[0].name, port, bus_configs[0].baud, bus_configs[0].mixed_protocols)
@@ -189,7 +191,11 @@ class DynamixelBackend(Backend):
     def stats(self) -> dict[str, object]:
         return {
             "retries": self.retries,
-            "stale_reads": {link.joint.name: int(self.stale_reads[link.index]) for link in self.links if self.stale_reads[link.index]},
+            "stale_reads": {
+                link.joint.name: int(self.stale_reads[link.index])
+                for link in self.links
+                if self.stale_reads[link.index]
+            },
             "transactions": sum(bus.transactions for bus in self.buses.values()),
             "failed_transactions": sum(bus.failures for bus in self.buses.values()),
         }
@@ -216,7 +222,9 @@ class DynamixelBackend(Backend):
         for link in self.links:
             while not fresh[link.index] and (strict or self._time_left(start, budget_s, link) > 0):
                 self.retries += 1
-                fresh[link.index] = self._take(link, link.bus.read(link.protocol, link.servo_id, self._feedback_address(link), 6))
+                fresh[link.index] = self._take(
+                    link, link.bus.read(link.protocol, link.servo_id, self._feedback_address(link), 6)
+                )
                 if strict and not fresh[link.index] and time.monotonic() - start > STRICT_READ_TIMEOUT_S:
                     break
         if strict and not fresh.all():
@@ -259,8 +267,7 @@ class DynamixelBackend(Backend):
             raise BackendError(f"{link.label()} raised an alarm: {', '.join(alarms)} (error byte {error:#04x})")
 
     def _torque_is_on(self, link: ServoLink) -> bool:
-        reply = link.bus.read(link.protocol, link.servo_id, link.table[Field.TORQUE_ENABLE].address, 1)
-        return reply is not None and reply.data[0] == 1
+        return read_value(link, Field.TORQUE_ENABLE) == 1
 
     def _poll_health(self) -> None:
         link = self.links[self._health_next % len(self.links)]

@@ -35,6 +35,7 @@ from salamander_rt.config import GaitConfig, RobotConfig
 from salamander_rt.control.gait import LEG_JOINT_ORDER, GaitParams, leg_targets
 from salamander_rt.control.safety import Safety
 from salamander_rt.control.spine import SpineController, SpineInput
+from salamander_rt.errors import SalamanderError
 from salamander_rt.mocap.base import MocapPose
 from salamander_rt.runtime.clock import Clock
 from salamander_rt.runtime.timing import TickTimer, TimingSummary
@@ -101,6 +102,8 @@ class ControlLoop:
         self._timer = TickTimer(self.period_s)
         self._tick = 0
         self._slot = 0
+        self._stopping = False
+        self._last_frame: SensorFrame | None = None
 
     def run(self, walk_duration_s: float) -> RunReport:
         """Settle, walk for ``walk_duration_s``, stop safely; torque is off when this returns or raises."""
@@ -156,8 +159,12 @@ class ControlLoop:
             self._step("stop", weight=0.5 + 0.5 * math.cos(math.pi * (index + 1) / count), hold=start)
 
     def _on_error(self, exc: BaseException) -> None:
-        """The one error path: log, try to bring the robot to rest, leave torque off to the caller."""
+        """The one error path: log, try to bring the robot to rest, leave torque off to the caller.
+
+        During the ramp a failing read no longer stops anything: the last frame stands in for it, so
+        the servos that still listen get their rest pose."""
         log.error("control loop stopped by %s: %s — safe stop", type(exc).__name__, exc)
+        self._stopping = True
         try:
             self._ramp_to_rest()
         except Exception as again:  # the backend may be gone; torque off still follows
@@ -171,7 +178,7 @@ class ControlLoop:
         walking, the gait and spine pose at ``walk_time_s``."""
         lateness = self.clock.wait_until(self._timer.deadline(self._slot))
         work_start = time.perf_counter()
-        frame = self.backend.read()
+        frame = self._read()
         mocap = self._mocap.latest() if self._mocap is not None else None
         phase = (walk_time_s * self.gait.frequency_hz) % 1.0 if hold is None else 0.0
         pose = hold if hold is not None else self._walking_pose(phase, frame, mocap)
@@ -182,6 +189,14 @@ class ControlLoop:
             self.observer(TickRecord(self._tick, run_phase, frame.stamp_s, walk_time_s, phase, frame, mocap, command))
         self._tick += 1
         self._slot = self._timer.finish_tick(self._slot, lateness, time.perf_counter() - work_start, self.clock.now())
+
+    def _read(self) -> SensorFrame:
+        try:
+            self._last_frame = self.backend.read()
+        except SalamanderError:
+            if not self._stopping or self._last_frame is None:
+                raise
+        return self._last_frame
 
     def _walking_pose(self, phase: float, frame: SensorFrame, mocap: MocapPose | None) -> NDArray[np.float64]:
         pose = self._rest.copy()

@@ -27,7 +27,7 @@ from salamander_rt.sim.emulator.wire import MixedParser
 
 USB_PACKET_PAYLOAD = 62
 BROADCAST = 0xFE
-READ_INSTRUCTIONS = {1: {p1.Instruction.READ}, 2: {p2.Instruction.READ, p2.Instruction.SYNC_READ}}
+READ_INSTRUCTIONS: dict[int, set[int]] = {1: {p1.Instruction.READ}, 2: {p2.Instruction.READ, p2.Instruction.SYNC_READ}}
 
 
 @dataclass
@@ -77,7 +77,7 @@ class EmulatedBus:
         packets = self._parser.feed(data)
         self.stats.bad_packets += self._bad_count() - before
         start = max(now, self._line_free_at)
-        for protocol, packet in packets:
+        for _protocol, packet in packets:
             self.stats.packets += 1
             length = len(p2.encode_packet(packet) if isinstance(packet, p2.Packet) else p1.encode_packet(packet))
             end = start + length * self.byte_time_s
@@ -117,10 +117,16 @@ class EmulatedBus:
             if self._rng.random() * 100 < self.faults.rate("corrupt", sid, armed):
                 packet = self._corrupt(packet)
                 self.stats.corrupted += 1
-            begin = line_time + servo.return_delay_s + self.faults.rate("delay", sid, armed)
-            line_time = begin + len(packet) * self.byte_time_s
-            burst.append((line_time, packet))
+            delay = self.faults.rate("delay", sid, armed)
+            begin = line_time + servo.return_delay_s + delay
+            end = begin + len(packet) * self.byte_time_s
+            burst.append((end, packet))
+            if not delay:  # a late reply comes out of turn; it does not hold up the others
+                line_time = end
             self.stats.replies += 1
+        for late in [b for b in burst if b[0] > line_time]:
+            burst.remove(late)
+            self._deliver([late])
         if burst:
             self._deliver(burst)
         return max(line_time, burst_start)

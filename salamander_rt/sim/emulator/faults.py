@@ -34,7 +34,7 @@ class TimedEvent:
     at_s: float
     kind: str
     servo_id: int | None = None
-    alarm: Alarm = Alarm(0)
+    alarm: Alarm = field(default_factory=lambda: Alarm(0))
     voltage_v: float = 0.0
 
 

@@ -8,6 +8,7 @@ writes scheduled replies; at exit it removes the links and writes the journal (J
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import json
 import logging
@@ -135,6 +136,7 @@ class Emulator:
         try:
             while not self._stop:
                 self._wake(self._timeout())
+            self._wake(0.0)  # what the host wrote just before the signal still reaches the servos
         finally:
             self.close()
 
@@ -194,10 +196,8 @@ class Emulator:
             if out:
                 log.debug("tx %d bytes at %.6f", len(out), time.monotonic())
             if out and port.master >= 0:
-                try:
+                with contextlib.suppress(OSError):  # the host closed its end; the next read tells
                     os.write(port.master, out)
-                except OSError:
-                    pass
 
     def _note_arming(self, now: float) -> None:
         if self.armed_at_s is None and any(servo.torque_enabled for _, servo in self.servos):

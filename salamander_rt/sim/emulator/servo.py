@@ -30,7 +30,6 @@ from salamander_rt.servos.tables import Area, ControlTable, Field
 from salamander_rt.sim.emulator import protocol1 as p1
 from salamander_rt.sim.emulator import protocol2 as p2
 
-
 P1Error = p1.ErrorBit
 P2Error = p2.ErrorCode
 P2_ALERT = p2.ALERT_BIT

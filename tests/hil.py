@@ -1,0 +1,69 @@
+"""Hardware-in-the-loop helpers: the real ``salamander-rt emulate`` process on a pty."""
+
+from __future__ import annotations
+
+import json
+import select
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+CLI = str(Path(sys.executable).with_name("salamander-rt"))
+READY_TIMEOUT_S = 30.0
+
+
+class EmulatorProcess:
+    """``salamander-rt emulate --link <tmp>/u2d2 --journal <tmp>/journal.json [args]``."""
+
+    def __init__(self, tmp_path: Path, *args: str) -> None:
+        self.link = tmp_path / "u2d2"
+        self.journal_path = tmp_path / "journal.json"
+        self.args = args
+        self.proc: subprocess.Popen[str] | None = None
+
+    def __enter__(self) -> EmulatorProcess:
+        cmd = [CLI, "emulate", "--link", str(self.link), "--journal", str(self.journal_path), *self.args]
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        assert self.proc.stdout is not None
+        deadline = time.monotonic() + READY_TIMEOUT_S
+        while time.monotonic() < deadline:  # wait for the "ready" line, not for a fixed time
+            ready, _, _ = select.select([self.proc.stdout], [], [], deadline - time.monotonic())
+            if not ready:
+                break
+            line = self.proc.stdout.readline()
+            if line.startswith("ready:"):
+                assert self.link.is_symlink()
+                return self
+            if not line:
+                break
+        self.proc.kill()
+        raise RuntimeError(f"emulator did not become ready: {self.proc.stderr.read() if self.proc.stderr else ''}")
+
+    def stop(self) -> dict[str, Any]:
+        """SIGTERM, wait, and return the journal."""
+        assert self.proc is not None
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            self.proc.wait(timeout=20)
+        assert self.proc.returncode == 0, self.proc.stderr.read() if self.proc.stderr else ""
+        assert not self.link.exists(), "the emulator must remove its link at exit"
+        journal: dict[str, Any] = json.loads(self.journal_path.read_text())
+        return journal
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+
+
+def run_cli(*args: str, timeout_s: float = 120.0) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([CLI, *args], capture_output=True, text=True, timeout=timeout_s)
