@@ -82,6 +82,13 @@ def build_parser() -> argparse.ArgumentParser:
     emulate.add_argument("--latency-ms", type=float, default=1.0, help="USB latency timer model (default 1 ms)")
     emulate.add_argument("--seed", type=int, default=0, help="seed of the fault injection")
     emulate.add_argument(
+        "--realtime-priority",
+        type=int,
+        default=0,
+        metavar="N",
+        help="run the emulator at SCHED_FIFO priority N, as servo firmware never waits for a CPU (needs root)",
+    )
+    emulate.add_argument(
         "--journal", type=Path, default=None, metavar="PATH", help="write what the servos saw as JSON at exit"
     )
     return parser
@@ -197,6 +204,8 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
         seed=args.seed,
     )
     emulator.install_signals()
+    if args.realtime_priority:
+        emulator.use_realtime_priority(args.realtime_priority)
     emulator.open()
 
     mode = "physics" if args.physics else "static"

@@ -36,7 +36,7 @@ def in_process_displacement_m(calibration) -> float:  # type: ignore[no-untyped-
 @pytest.fixture(scope="module")
 def hil_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, object], dict[str, object]]:
     tmp = tmp_path_factory.mktemp("hil")
-    with EmulatorProcess(tmp, "--physics") as emulator:
+    with EmulatorProcess(tmp, "--physics", "--realtime-priority", "20") as emulator:
         out = tmp / "run.json"
         done = run_cli(
             "run", "--backend", "dynamixel", "--port", str(emulator.link), "--duration", str(WALK_S), "--json", str(out)
@@ -59,8 +59,8 @@ def test_hil_walk_matches_the_in_process_twin(hil_run, calibration) -> None:  # 
 def test_hil_keeps_100_hz(hil_run) -> None:  # type: ignore[no-untyped-def]
     result, _ = hil_run
     assert result["ticks"] + result["overruns"] == round((WALK_S + 1.0) * 100)
-    # zero is what this machine measures (bench/bus_time.py); a single scheduling hiccup of the VM
-    # must not fail CI, a systematic problem (a tick that does not fit) would show hundreds
+    # zero is what an idle machine measures; a scheduling hiccup of the VM must not fail CI, a
+    # systematic problem (a tick that does not fit in the period) shows as hundreds
     assert result["overruns"] <= 3
     assert result["compute_p99_us"] < 8000
 
