@@ -55,6 +55,15 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--port", default=None, metavar="PATH", help="dynamixel backend: serial port (overrides robot.toml)"
     )
+    run.add_argument(
+        "--log", type=Path, default=Path("logs"), metavar="DIR", help="folder of the run's MCAP (default logs/)"
+    )
+    run.add_argument("--no-log", action="store_true", help="do not write an MCAP")
+
+    log_cmd = sub.add_parser("log", help="inspect MCAP logs")
+    log_sub = log_cmd.add_subparsers(dest="log_command", required=True)
+    info = log_sub.add_parser("info", help="duration, topics, rates, drops, gaps, finished or not")
+    info.add_argument("file", type=Path, metavar="FILE")
 
     scan = sub.add_parser("scan", help="list the servos that answer on a port (both protocols)")
     scan.add_argument("--port", required=True, metavar="PATH", help="serial port, e.g. /dev/u2d2")
@@ -106,7 +115,9 @@ def _print_joint_table(calibration: Calibration) -> None:
 def _cmd_run(args: argparse.Namespace) -> int:
     from salamander_rt.backends.registry import backend_class
     from salamander_rt.control.spine import make_spine_controller
-    from salamander_rt.eval.walk import run_walk
+    from salamander_rt.eval.logging_session import default_log_path, open_recorder
+    from salamander_rt.eval.walk import make_clock, run_walk
+    from salamander_rt.runtime.clock import SimClock
 
     backend_type = backend_class(args.backend)
     calibration = load_calibration(args.config)
@@ -119,8 +130,36 @@ def _cmd_run(args: argparse.Namespace) -> int:
     backend = backend_type(calibration, **options)
     _print_joint_table(calibration)
     pacing = ", real time" if args.realtime else ""
+    clock = make_clock(backend, args.realtime)
+    recorder = None
+    if not args.no_log:
+        path = default_log_path(args.log, args.backend)
+        recorder = open_recorder(
+            path,
+            calibration,
+            args.backend,
+            args.spine,
+            clock.now(),
+            {"duration_s": str(args.duration)},
+            lossless=isinstance(clock, SimClock),
+        )
+        print(f"logging to {path}")
     print(f"walking {args.duration:g} s on {args.backend} (spine {args.spine}{pacing}) ...", flush=True)
-    result = run_walk(calibration, backend, spine, args.duration, realtime=args.realtime)
+    outcome = "error"
+    try:
+        result = run_walk(
+            calibration,
+            backend,
+            spine,
+            args.duration,
+            clock=clock,
+            observers=[recorder.put] if recorder else [],
+            events=recorder.event if recorder else None,
+        )
+        outcome = "completed"
+    finally:
+        if recorder is not None:
+            recorder.close({"outcome": outcome})
     _print_result(result.as_dict())
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
@@ -226,7 +265,22 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"run": _cmd_run, "scan": _cmd_scan, "emulate": _cmd_emulate}
+def _cmd_log(args: argparse.Namespace) -> int:
+    from salamander_rt.record.inspect import inspect_log
+
+    report = inspect_log(args.file)
+    print(f"{args.file}: {'finished' if report.finished else 'NOT finished (crash?) - recovered by a streaming read'}")
+    print(f"  duration {report.duration_s:.2f} s, {report.messages} messages, {report.dropped} dropped records")
+    print(f"  {'topic':<24}{'type':<38}{'count':>8}{'rate Hz':>9}{'max gap s':>11}")
+    for t in report.topics:
+        print(f"  {t.topic:<24}{t.datatype:<38}{t.count:>8}{t.rate_hz:>9.1f}{t.max_gap_s:>11.3f}")
+    print(f"  /joint_states gaps longer than 2 periods: {report.gaps}")
+    if not report.finished:
+        print(f"  a recovery read got {report.messages} messages up to {report.duration_s:.2f} s")
+    return 0
+
+
+COMMANDS = {"run": _cmd_run, "scan": _cmd_scan, "emulate": _cmd_emulate, "log": _cmd_log}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -24,7 +24,7 @@ from salamander_rt.control.gait import GaitParams, stance_mask
 from salamander_rt.control.spine import make_spine_controller
 from salamander_rt.eval.footfall import FootContactObserver
 from salamander_rt.eval.walk import run_walk
-from salamander_rt.runtime.loop import TickRecord
+from salamander_rt.record.tick import TickRecord
 
 OUT = Path(__file__).resolve().parents[1] / "docs" / "img"
 

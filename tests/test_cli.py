@@ -31,7 +31,7 @@ def _cli(*args: str, cwd: Path = REPO) -> subprocess.CompletedProcess[str]:
 
 def test_run_prints_the_metrics_and_writes_json(tmp_path: Path) -> None:
     out = tmp_path / "m" / "run.json"
-    done = _cli("run", "--backend", "sim", "--spine", "off", "--duration", "4", "--json", str(out))
+    done = _cli("run", "--backend", "sim", "--spine", "off", "--duration", "4", "--json", str(out), "--no-log")
     assert done.returncode == 0, done.stderr
     for label in ("forward displacement", "mean forward speed", "heading change", "MDB", "DY", "time to goal"):
         assert label in done.stdout
@@ -43,7 +43,7 @@ def test_run_prints_the_metrics_and_writes_json(tmp_path: Path) -> None:
 
 
 def test_run_from_another_directory_finds_the_default_calibration(tmp_path: Path) -> None:
-    done = _cli("run", "--duration", "1", cwd=tmp_path)
+    done = _cli("run", "--duration", "1", "--log", str(tmp_path / "logs"), cwd=tmp_path)
     assert done.returncode == 0, done.stderr
 
 

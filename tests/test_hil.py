@@ -14,7 +14,7 @@ import pytest
 from salamander_rt.backends.sim import SimBackend
 from salamander_rt.control.spine import make_spine_controller
 from salamander_rt.eval.walk import run_walk
-from salamander_rt.runtime.loop import TickRecord
+from salamander_rt.record.tick import TickRecord
 from tests.hil import EmulatorProcess, run_cli
 
 WALK_S = 24.0

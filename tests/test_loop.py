@@ -10,8 +10,9 @@ from salamander_rt.backends.frames import JointCommand, SensorFrame
 from salamander_rt.backends.sim import SimBackend
 from salamander_rt.control.spine import OffSpine
 from salamander_rt.errors import BackendError, LifecycleError
+from salamander_rt.record.tick import TickRecord
 from salamander_rt.runtime.clock import MonotonicClock, SimClock
-from salamander_rt.runtime.loop import ControlLoop, TickRecord
+from salamander_rt.runtime.loop import ControlLoop
 from salamander_rt.runtime.timing import TickTimer
 
 

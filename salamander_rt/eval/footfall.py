@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 
 from salamander_rt.backends.sim import SimBackend
 from salamander_rt.config import LEGS
-from salamander_rt.runtime.loop import TickRecord
+from salamander_rt.record.tick import TickRecord
 
 
 @dataclass(frozen=True)

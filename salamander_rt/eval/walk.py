@@ -12,8 +12,10 @@ from salamander_rt.backends.base import Backend
 from salamander_rt.config import Calibration
 from salamander_rt.control.spine import SpineController
 from salamander_rt.eval.metrics import RunMetrics, trajectory_metrics
+from salamander_rt.mocap.base import MocapSource
+from salamander_rt.record.tick import TickRecord
 from salamander_rt.runtime.clock import Clock, MonotonicClock, SimClock
-from salamander_rt.runtime.loop import ControlLoop, RunReport, TickRecord
+from salamander_rt.runtime.loop import ControlLoop, RunReport
 
 log = logging.getLogger(__name__)
 
@@ -71,6 +73,9 @@ def run_walk(
     *,
     realtime: bool = False,
     observers: Sequence[Callable[[TickRecord], None]] = (),
+    events: Callable[[float, int, str], None] | None = None,
+    mocap: MocapSource | None = None,
+    clock: Clock | None = None,
 ) -> WalkResult:
     """Open the backend, walk for ``duration_s``, stop safely, close; metrics from the torso track."""
     trajectory = TrajectoryObserver()
@@ -81,7 +86,15 @@ def run_walk(
             observer(record)
 
     with backend:
-        loop = ControlLoop(backend, make_clock(backend, realtime), calibration.robot, spine, observer=observe)
+        loop = ControlLoop(
+            backend,
+            clock or make_clock(backend, realtime),
+            calibration.robot,
+            spine,
+            observer=observe,
+            events=events,
+            mocap=mocap,
+        )
         report = loop.run(duration_s)
         stats = backend.stats()
     metrics = None

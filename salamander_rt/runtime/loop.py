@@ -36,27 +36,16 @@ from salamander_rt.control.gait import LEG_JOINT_ORDER, GaitParams, leg_targets
 from salamander_rt.control.safety import Safety
 from salamander_rt.control.spine import SpineController, SpineInput
 from salamander_rt.errors import SalamanderError
-from salamander_rt.mocap.base import MocapPose
+from salamander_rt.mocap.base import MocapPose, MocapSource
+from salamander_rt.record.tick import TickRecord
 from salamander_rt.runtime.clock import Clock
 from salamander_rt.runtime.timing import TickTimer, TimingSummary
 
 log = logging.getLogger(__name__)
 
 RUN_PHASES = ("settle", "walk", "stop")
-
-
-@dataclass(frozen=True)
-class TickRecord:
-    """Everything one tick saw and decided; handed to the observer (metrics, recorder)."""
-
-    tick: int
-    run_phase: str
-    time_s: float
-    walk_time_s: float
-    gait_phase: float
-    frame: SensorFrame
-    mocap: MocapPose | None
-    command: JointCommand
+LOG_INFO, LOG_ERROR = 20, 40
+"""``rcl_interfaces/msg/Log`` levels of the events the loop emits."""
 
 
 @dataclass
@@ -83,6 +72,8 @@ class ControlLoop:
         *,
         gait: GaitParams | None = None,
         observer: Callable[[TickRecord], None] | None = None,
+        events: Callable[[float, int, str], None] | None = None,
+        mocap: MocapSource | None = None,
     ) -> None:
         self.backend = backend
         self.clock = clock
@@ -97,7 +88,8 @@ class ControlLoop:
         self._legs = np.array([names.index(n) for n in LEG_JOINT_ORDER])
         self._spine = names.index("spine")
         self._rest = np.array([joint.rest_rad for joint in robot.joints])
-        self._mocap = backend.mocap()
+        self._mocap = mocap if mocap is not None else backend.mocap()
+        self._events = events
         self._last_command = JointCommand(self._rest.copy())
         self._timer = TickTimer(self.period_s)
         self._tick = 0
@@ -114,6 +106,7 @@ class ControlLoop:
         try:
             measured = self.backend.read().position_rad
             self._timer.origin_s = self.clock.now()  # the grid starts once the robot is armed
+            self._event(LOG_INFO, "armed: torque on")
             self._settle(measured)
             self._walk(walk_duration_s)
             self._ramp_to_rest()
@@ -122,6 +115,7 @@ class ControlLoop:
             raise
         finally:
             self.backend.disable_torque()
+            self._event(LOG_INFO, "torque off")
         report = RunReport(
             ticks=self._tick,
             overruns=self._timer.overruns,
@@ -164,6 +158,7 @@ class ControlLoop:
         During the ramp a failing read no longer stops anything: the last frame stands in for it, so
         the servos that still listen get their rest pose."""
         log.error("control loop stopped by %s: %s — safe stop", type(exc).__name__, exc)
+        self._event(LOG_ERROR, f"fault: {type(exc).__name__}: {exc}; safe stop (ramp to rest, torque off)")
         self._stopping = True
         try:
             self._ramp_to_rest()
@@ -186,9 +181,26 @@ class ControlLoop:
         self.backend.write(command)
         self._last_command = command
         if self.observer is not None:
-            self.observer(TickRecord(self._tick, run_phase, frame.stamp_s, walk_time_s, phase, frame, mocap, command))
+            self.observer(
+                TickRecord(
+                    self._tick,
+                    run_phase,
+                    frame.stamp_s,
+                    walk_time_s,
+                    phase,
+                    frame,
+                    mocap,
+                    command,
+                    lateness,
+                    self._timer.overruns,
+                )
+            )
         self._tick += 1
         self._slot = self._timer.finish_tick(self._slot, lateness, time.perf_counter() - work_start, self.clock.now())
+
+    def _event(self, level: int, text: str) -> None:
+        if self._events is not None:
+            self._events(self.clock.now(), level, text)
 
     def _read(self) -> SensorFrame:
         try:

@@ -1,0 +1,223 @@
+"""The recorder: the loop hands over each tick and never waits; a writer thread encodes MCAP.
+
+``put`` and ``event`` are ``queue.put_nowait`` on a bounded queue: when the writer falls behind, the
+record is dropped and counted (the count is in ``/diagnostics`` and the final ``run_summary``
+metadata). The file is written in chunks of ``chunk_size`` bytes and flushed after every record, so
+after a crash (even SIGKILL) a recovery read gets everything up to the last finished chunk; ``close``
+finishes the file (summary, indexes) on every normal exit path.
+
+Timeline: ``log_time`` = wall-clock epoch at start + (loop clock − loop clock at start), so a
+lock-step run is laid out in simulated time.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, BinaryIO
+
+import numpy as np
+from mcap_ros2.writer import Writer
+from numpy.typing import NDArray
+
+from salamander_rt.config import LEGS, RobotConfig
+from salamander_rt.record import messages as msg
+from salamander_rt.record.schemas import POSE_STAMPED, SCHEMAS, TOPICS
+from salamander_rt.record.tick import TickRecord
+
+log = logging.getLogger(__name__)
+
+DEFAULT_CHUNK_BYTES = 64 * 1024
+"""About 0.3 s of a 100 Hz run with every topic (≈ 2 kB per tick compressed less): a crash loses at
+most one chunk."""
+DEFAULT_QUEUE = 2048
+DIAGNOSTICS_EVERY_TICKS = 100
+
+LOG_INFO, LOG_WARN, LOG_ERROR = 20, 30, 40
+
+
+StanceFn = Callable[[float], Sequence[bool]]
+"""Gait phase → stance flag per leg (``LEGS`` order)."""
+
+FramesFn = Callable[[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]], Sequence[Any]]
+"""(joint angles, torso position, torso quaternion wxyz) → frames with ``parent``, ``child``,
+``translation_m``, ``rotation_wxyz`` (e.g. :meth:`salamander_rt.sim.kinematics.Kinematics.frames`)."""
+
+
+@dataclass(frozen=True)
+class Event:
+    time_s: float
+    level: int
+    text: str
+
+
+_STOP = object()
+
+
+class Recorder:
+    """One MCAP file for one run."""
+
+    def __init__(
+        self,
+        path: Path,
+        robot: RobotConfig,
+        *,
+        clock_now_s: float,
+        metadata: dict[str, dict[str, str]],
+        robot_description: str | None = None,
+        stance: StanceFn | None = None,
+        kinematics: FramesFn | None = None,
+        chunk_size: int = DEFAULT_CHUNK_BYTES,
+        queue_size: int = DEFAULT_QUEUE,
+        lossless: bool = False,
+    ) -> None:
+        self.path = path
+        self.robot = robot
+        self.names = robot.joint_names
+        self.gait = robot.gait
+        self.stance = stance
+        self.kinematics = kinematics
+        self.dropped = 0
+        self.written = 0
+        self.lossless = lossless
+        """Block instead of dropping when the queue is full: right for lock-step runs, whose clock is
+        simulated, so waiting for the writer costs no (simulated) time."""
+        self._queue: queue.Queue[Any] = queue.Queue(maxsize=queue_size)
+        self._epoch_ns = time.time_ns()
+        self._clock0 = clock_now_s
+        self._file: BinaryIO = open(path, "wb")  # noqa: SIM115 - closed in close(); flushed every tick
+        self._writer = Writer(self._file, chunk_size=chunk_size)
+        self._schemas = {name: self._writer.register_msgdef(name, text) for name, text in SCHEMAS.items()}
+        for name, data in metadata.items():
+            self._writer.add_metadata(name, data)
+        if robot_description is not None:
+            self._write("/robot_description", {"data": robot_description}, self._epoch_ns)
+        self._last_phase = ""
+        self._last_capture: dict[str, float] = {}
+        self._ticks = 0
+        self._lateness_max_s = 0.0
+        self._thread = threading.Thread(target=self._run, name="mcap-writer", daemon=True)
+        self._thread.start()
+        self._closed = False
+
+    # -- the loop's side: never blocks ---------------------------------------------------------------
+    def put(self, record: TickRecord) -> None:
+        try:
+            self._queue.put(record, block=self.lossless)
+        except queue.Full:
+            self.dropped += 1
+
+    def event(self, time_s: float, level: int, text: str) -> None:
+        try:
+            self._queue.put_nowait(Event(time_s, level, text))
+        except queue.Full:
+            self.dropped += 1
+
+    def close(self, summary: dict[str, str] | None = None) -> None:
+        """Drain the queue, write the run summary and finish the file (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        self._queue.put(_STOP)
+        self._thread.join()
+        info = {"dropped_records": str(self.dropped), "written_messages": str(self.written), "ticks": str(self._ticks)}
+        self._writer.add_metadata("run_summary", info | (summary or {}))
+        self._writer.finish()  # type: ignore[no-untyped-call]
+        self._file.close()
+        if self.dropped:
+            log.warning("recorder dropped %d record(s): the writer could not keep up", self.dropped)
+
+    # -- the writer thread ---------------------------------------------------------------------------
+    def _time_ns(self, clock_s: float) -> int:
+        return self._epoch_ns + round((clock_s - self._clock0) * 1e9)
+
+    def _write(self, topic: str, message: dict[str, object], time_ns: int, datatype: str | None = None) -> None:
+        schema = self._schemas[datatype or TOPICS[topic]]
+        self._writer.write_message(topic, schema, message, log_time=time_ns, publish_time=time_ns)
+        self.written += 1
+
+    def _run(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is _STOP:
+                return
+            try:
+                if isinstance(item, Event):
+                    self._write_event(item)
+                else:
+                    self._write_tick(item)
+                self._file.flush()  # whole chunks reach the OS as soon as they are written
+            except Exception:  # a bad record must not kill the log
+                log.exception("recorder could not write a record")
+
+    def _write_event(self, event: Event) -> None:
+        t = self._time_ns(event.time_s)
+        self._write("/events", msg.log_message(t, event.level, "salamander_rt", event.text), t)
+
+    def _write_tick(self, r: TickRecord) -> None:
+        t = self._time_ns(r.time_s)
+        self._ticks += 1
+        self._lateness_max_s = max(self._lateness_max_s, r.lateness_s)
+        if r.run_phase != self._last_phase:
+            self._write("/events", msg.log_message(t, LOG_INFO, "loop", f"state: {r.run_phase}"), t)
+            self._last_phase = r.run_phase
+        f = r.frame
+        self._write(
+            "/joint_states", msg.joint_state(t, self.names, f.position_rad, f.velocity_rad_s, f.load_estimate), t
+        )
+        self._write("/joint_commands", msg.joint_state(t, self.names, r.command.position_rad), t)
+        walking = r.run_phase == "walk" and self.stance is not None
+        stance = self.stance(r.gait_phase) if walking and self.stance else [True] * len(LEGS)
+        self._write(
+            "/gait",
+            {
+                "header": msg.header(t),
+                "run_phase": r.run_phase,
+                "phase": r.gait_phase,
+                "legs": list(LEGS),
+                "stance": [bool(s) for s in stance],
+                "frequency_hz": self.gait.frequency_hz,
+                "duty_factor": self.gait.duty_factor,
+                "phase_offset": self.gait.phase_offset,
+            },
+            t,
+        )
+        if r.mocap is not None:
+            self._write_mocap(r, t)
+        if self._ticks % DIAGNOSTICS_EVERY_TICKS == 0:
+            self._write_diagnostics(r, t)
+
+    def _write_mocap(self, r: TickRecord, t: int) -> None:
+        pose = r.mocap
+        assert pose is not None
+        if self._last_capture.get(pose.body) != pose.capture_time_s and pose.valid:
+            self._last_capture[pose.body] = pose.capture_time_s
+            captured = self._time_ns(pose.capture_time_s)
+            self._write(f"/mocap/{pose.body}", msg.pose_stamped(captured, pose), t, POSE_STAMPED)
+        if self.kinematics is not None and pose.valid:
+            frames = self.kinematics(r.frame.position_rad, pose.position_m, pose.quaternion_wxyz)
+            transforms = [msg.transform(t, fr.parent, fr.child, fr.translation_m, fr.rotation_wxyz) for fr in frames]
+            self._write("/tf", {"transforms": transforms}, t)
+
+    def _write_diagnostics(self, r: TickRecord, t: int) -> None:
+        f = r.frame
+        status = []
+        for i, name in enumerate(self.names):
+            values: dict[str, float | int | str] = {
+                "stale": int(f.stale[i]),
+                "load_estimate": float(f.load_estimate[i]),
+            }
+            if f.voltage_v is not None and f.temperature_c is not None:
+                values |= {"voltage_v": float(f.voltage_v[i]), "temperature_c": float(f.temperature_c[i])}
+            status.append(
+                msg.diagnostic_status(f"servo/{name}", 1 if f.stale[i] else 0, "stale" if f.stale[i] else "ok", values)
+            )
+        loop: dict[str, float | int | str] = {"overruns": r.overruns, "lateness_max_us": self._lateness_max_s * 1e6, "dropped_records": self.dropped}
+        status.append(msg.diagnostic_status("loop", 1 if r.overruns else 0, "timing", loop))
+        self._lateness_max_s = 0.0
+        self._write("/diagnostics", {"header": msg.header(t), "status": status}, t)

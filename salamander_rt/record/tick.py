@@ -1,0 +1,24 @@
+"""What one tick saw and decided: the unit the loop hands to observers and the recorder."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from salamander_rt.backends.frames import JointCommand, SensorFrame
+from salamander_rt.mocap.base import MocapPose
+
+
+@dataclass(frozen=True)
+class TickRecord:
+    """One tick: clock time, run phase (settle/walk/stop), gait phase, what was read and commanded."""
+
+    tick: int
+    run_phase: str
+    time_s: float
+    walk_time_s: float
+    gait_phase: float
+    frame: SensorFrame
+    mocap: MocapPose | None
+    command: JointCommand
+    lateness_s: float = 0.0
+    overruns: int = 0

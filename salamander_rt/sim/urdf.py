@@ -1,0 +1,87 @@
+"""A URDF generated from the twin model, for ``/robot_description`` and the viewers.
+
+Links are the MuJoCo bodies with their geoms as visuals (boxes, spheres; capsules as cylinders);
+joints are the hinges with the joint table's limits; the torso is a floating base. Masses and
+inertias come from the compiled model.
+"""
+
+from __future__ import annotations
+
+import math
+from xml.sax.saxutils import quoteattr
+
+import mujoco
+import numpy as np
+
+from salamander_rt.config import Calibration
+from salamander_rt.sim.mjcf import build_mjcf
+
+
+def _v(values: np.ndarray) -> str:
+    return " ".join(f"{float(x):.6g}" for x in values)
+
+
+def _rpy(quat_wxyz: np.ndarray) -> str:
+    w, x, y, z = (float(q) for q in quat_wxyz)
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return f"{roll:.6g} {pitch:.6g} {yaw:.6g}"
+
+
+def _geometry(model: mujoco.MjModel, g: int) -> str | None:
+    size = model.geom_size[g]
+    kind = model.geom_type[g]
+    if kind == mujoco.mjtGeom.mjGEOM_BOX:
+        return f'<box size="{_v(2 * size)}"/>'
+    if kind == mujoco.mjtGeom.mjGEOM_SPHERE:
+        return f'<sphere radius="{size[0]:.6g}"/>'
+    if kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
+        return f'<cylinder radius="{size[0]:.6g}" length="{2 * size[1] + 2 * size[0]:.6g}"/>'
+    return None
+
+
+def build_urdf(calibration: Calibration) -> str:
+    model = mujoco.MjModel.from_xml_string(build_mjcf(calibration))
+    limits = {j.name: (j.min_rad, j.max_rad) for j in calibration.robot.joints}
+    lines = ['<?xml version="1.0"?>', f"<robot name={quoteattr(calibration.robot.name)}>"]
+    for b in range(1, model.nbody):
+        name = model.body(b).name
+        lines.append(f"  <link name={quoteattr(name)}>")
+        inertia = model.body_inertia[b]
+        lines.append(
+            f'    <inertial><origin xyz="{_v(model.body_ipos[b])}" rpy="{_rpy(model.body_iquat[b])}"/>'
+            f'<mass value="{model.body_mass[b]:.6g}"/>'
+            f'<inertia ixx="{inertia[0]:.6g}" iyy="{inertia[1]:.6g}" izz="{inertia[2]:.6g}" '
+            'ixy="0" ixz="0" iyz="0"/></inertial>'
+        )
+        for g in range(model.ngeom):
+            if model.geom_bodyid[g] != b or (shape := _geometry(model, g)) is None:
+                continue
+            rgba = _v(model.geom_rgba[g])
+            lines.append(
+                f'    <visual><origin xyz="{_v(model.geom_pos[g])}" rpy="{_rpy(model.geom_quat[g])}"/>'
+                f'<geometry>{shape}</geometry><material name="m{g}"><color rgba="{rgba}"/></material></visual>'
+            )
+        lines.append("  </link>")
+    for b in range(2, model.nbody):
+        parent = model.body(int(model.body_parentid[b])).name
+        child = model.body(b).name
+        origin = f'<origin xyz="{_v(model.body_pos[b])}" rpy="{_rpy(model.body_quat[b])}"/>'
+        joints = [j for j in range(model.njnt) if model.jnt_bodyid[j] == b]
+        if joints:
+            j = joints[0]
+            jname = model.joint(j).name
+            low, high = limits.get(jname, (-math.pi, math.pi))
+            lines.append(
+                f'  <joint name={quoteattr(jname)} type="revolute">{origin}<parent link={quoteattr(parent)}/>'
+                f'<child link={quoteattr(child)}/><axis xyz="{_v(model.jnt_axis[j])}"/>'
+                f'<limit lower="{low:.6g}" upper="{high:.6g}" effort="1.5" velocity="12"/></joint>'
+            )
+        else:
+            lines.append(
+                f'  <joint name={quoteattr(parent + "_to_" + child)} type="fixed">{origin}'
+                f"<parent link={quoteattr(parent)}/><child link={quoteattr(child)}/></joint>"
+            )
+    lines.append("</robot>")
+    return "\n".join(lines) + "\n"
