@@ -197,7 +197,8 @@ class Recorder:
         assert pose is not None
         if self._last_capture.get(pose.body) != pose.capture_time_s and pose.valid:
             self._last_capture[pose.body] = pose.capture_time_s
-            captured = self._time_ns(pose.capture_time_s)
+            # capture time relative to the frame's stamp: both are on the backend's time base
+            captured = t - round((r.frame.stamp_s - pose.capture_time_s) * 1e9)
             self._write(f"/mocap/{pose.body}", msg.pose_stamped(captured, pose), t, POSE_STAMPED)
         if self.kinematics is not None and pose.valid:
             frames = self.kinematics(r.frame.position_rad, pose.position_m, pose.quaternion_wxyz)
@@ -217,7 +218,11 @@ class Recorder:
             status.append(
                 msg.diagnostic_status(f"servo/{name}", 1 if f.stale[i] else 0, "stale" if f.stale[i] else "ok", values)
             )
-        loop: dict[str, float | int | str] = {"overruns": r.overruns, "lateness_max_us": self._lateness_max_s * 1e6, "dropped_records": self.dropped}
+        loop: dict[str, float | int | str] = {
+            "overruns": r.overruns,
+            "lateness_max_us": self._lateness_max_s * 1e6,
+            "dropped_records": self.dropped,
+        }
         status.append(msg.diagnostic_status("loop", 1 if r.overruns else 0, "timing", loop))
         self._lateness_max_s = 0.0
         self._write("/diagnostics", {"header": msg.header(t), "status": status}, t)

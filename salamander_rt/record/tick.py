@@ -10,7 +10,9 @@ from salamander_rt.mocap.base import MocapPose
 
 @dataclass(frozen=True)
 class TickRecord:
-    """One tick: clock time, run phase (settle/walk/stop), gait phase, what was read and commanded."""
+    """One tick: loop clock time at wake-up, run phase (settle/walk/stop), gait phase, what was read and
+    commanded. ``frame.stamp_s`` and ``mocap.capture_time_s`` are on the backend's time base, which may
+    differ from the loop clock (the twin's time in a real-time sim run); compare them with each other."""
 
     tick: int
     run_phase: str

@@ -172,6 +172,7 @@ class ControlLoop:
         """One tick. The target is ``rest + weight · (pose − rest)`` where the pose is ``hold`` or, when
         walking, the gait and spine pose at ``walk_time_s``."""
         lateness = self.clock.wait_until(self._timer.deadline(self._slot))
+        tick_time = self.clock.now()
         work_start = time.perf_counter()
         frame = self._read()
         mocap = self._mocap.latest() if self._mocap is not None else None
@@ -185,7 +186,7 @@ class ControlLoop:
                 TickRecord(
                     self._tick,
                     run_phase,
-                    frame.stamp_s,
+                    tick_time,
                     walk_time_s,
                     phase,
                     frame,
