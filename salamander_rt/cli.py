@@ -8,10 +8,14 @@ import logging
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from salamander_rt import __version__
 from salamander_rt.config import Calibration, load_calibration
 from salamander_rt.errors import SalamanderError
+
+if TYPE_CHECKING:
+    from salamander_rt.sim.emulator.mocap_stream import MocapStreamConfig
 
 log = logging.getLogger("salamander_rt")
 
@@ -59,6 +63,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--log", type=Path, default=Path("logs"), metavar="DIR", help="folder of the run's MCAP (default logs/)"
     )
     run.add_argument("--no-log", action="store_true", help="do not write an MCAP")
+    run.add_argument(
+        "--mocap",
+        default=None,
+        metavar="ADDR:PORT",
+        help="NatNet stream to listen to (unicast address or multicast group)",
+    )
+    run.add_argument("--mocap-body", type=int, default=1, metavar="ID", help="rigid body id of the torso (default 1)")
 
     log_cmd = sub.add_parser("log", help="inspect MCAP logs")
     log_sub = log_cmd.add_subparsers(dest="log_command", required=True)
@@ -97,6 +108,12 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="N",
         help="run the emulator at SCHED_FIFO priority N, as servo firmware never waits for a CPU (needs root)",
     )
+    emulate.add_argument("--mocap", default=None, metavar="HOST:PORT", help="publish the twin's torso pose as NatNet")
+    emulate.add_argument("--mocap-rate", type=float, default=120.0, metavar="HZ", help="mocap frame rate (default 120)")
+    emulate.add_argument("--mocap-latency-ms", type=float, default=4.0, help="capture-to-send latency (default 4 ms)")
+    emulate.add_argument("--mocap-jitter-ms", type=float, default=0.5, help="latency jitter (default 0.5 ms)")
+    emulate.add_argument("--mocap-dropout-pct", type=float, default=0.0, help="frames lost (default 0 %%)")
+    emulate.add_argument("--mocap-z-up", action="store_true", help="send Z-up poses instead of Motive's Y-up")
     emulate.add_argument(
         "--journal", type=Path, default=None, metavar="PATH", help="write what the servos saw as JSON at exit"
     )
@@ -131,6 +148,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
     _print_joint_table(calibration)
     pacing = ", real time" if args.realtime else ""
     clock = make_clock(backend, args.realtime)
+    mocap = None
+    if args.mocap is not None:
+        from salamander_rt.mocap.natnet_source import NatNetSource
+
+        address, port = _host_port(args.mocap, "--mocap")
+        mocap = NatNetSource(body_id=args.mocap_body, address=address, port=port)
     recorder = None
     if not args.no_log:
         path = default_log_path(args.log, args.backend)
@@ -155,9 +178,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
             clock=clock,
             observers=[recorder.put] if recorder else [],
             events=recorder.event if recorder else None,
+            mocap=mocap,
         )
         outcome = "completed"
     finally:
+        if mocap is not None:
+            mocap.close()
         if recorder is not None:
             recorder.close({"outcome": outcome})
     _print_result(result.as_dict())
@@ -229,6 +255,32 @@ def _parse_links(specs: list[str], calibration: Calibration) -> dict[str, Path]:
     return links
 
 
+def _host_port(spec: str, option: str) -> tuple[str, int]:
+    from salamander_rt.errors import ConfigError
+
+    host, _, port = spec.rpartition(":")
+    if not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ConfigError(option, spec, "expected HOST:PORT, e.g. 127.0.0.1:1511")
+    return host, int(port)
+
+
+def _mocap_stream(args: argparse.Namespace) -> MocapStreamConfig | None:
+    if args.mocap is None:
+        return None
+    from salamander_rt.sim.emulator.mocap_stream import MocapStreamConfig
+
+    host, port = _host_port(args.mocap, "--mocap")
+    return MocapStreamConfig(
+        host=host,
+        port=port,
+        rate_hz=args.mocap_rate,
+        latency_ms=args.mocap_latency_ms,
+        jitter_ms=args.mocap_jitter_ms,
+        dropout_pct=args.mocap_dropout_pct,
+        y_up=not args.mocap_z_up,
+    )
+
+
 def _cmd_emulate(args: argparse.Namespace) -> int:
     from salamander_rt.sim.emulator.faults import parse_faults
     from salamander_rt.sim.emulator.server import Emulator
@@ -241,6 +293,7 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
         faults=parse_faults(args.fault),
         latency_s=args.latency_ms / 1000.0,
         seed=args.seed,
+        mocap=_mocap_stream(args),
     )
     emulator.install_signals()
     if args.realtime_priority:

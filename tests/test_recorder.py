@@ -134,10 +134,10 @@ def test_kill_9_loses_at_most_a_second_and_a_half(tmp_path: Path) -> None:
                 if channel.topic == "/joint_states":
                     last = max(last, message.log_time)
                     count += 1
-        except Exception:  # noqa: BLE001 - the torn last chunk ends the read
+        except Exception:
             pass
     assert count > 300
-    assert (killed_ns - last) / 1e9 <= 1.5
+    assert (killed_ns - last) / 1e9 <= 1.5, f"lost {(killed_ns - last) / 1e9:.2f} s after {count} ticks"
     report = inspect_log(path)
     assert not report.finished and report.gaps == 0
     done = run_cli("log", "info", str(path))

@@ -28,6 +28,7 @@ from salamander_rt.servos.tables import TABLES
 from salamander_rt.sim.emulator.bus import EmulatedBus
 from salamander_rt.sim.emulator.faults import FaultPlan
 from salamander_rt.sim.emulator.links import PhysicsLink, StaticLink
+from salamander_rt.sim.emulator.mocap_stream import MocapStream, MocapStreamConfig
 from salamander_rt.sim.emulator.servo import EmulatedServo
 
 log = logging.getLogger(__name__)
@@ -57,6 +58,7 @@ class Emulator:
         faults: FaultPlan | None = None,
         latency_s: float = 0.001,
         seed: int = 0,
+        mocap: MocapStreamConfig | None = None,
     ) -> None:
         robot = calibration.robot
         unknown = sorted(set(links) - {b.name for b in robot.buses})
@@ -105,6 +107,11 @@ class Emulator:
         ]
         self._events = list(self.faults.events)
         self.armed_at_s: float | None = None
+        if mocap is not None and not isinstance(self.link, PhysicsLink):
+            raise ConfigError("--mocap", f"{mocap.host}:{mocap.port}", "needs the twin: use --physics, not --static")
+        self.mocap_config = mocap
+        self.mocap: MocapStream | None = None
+        self._seed = seed
 
     # -- lifecycle ------------------------------------------------------------------------------------
     def open(self) -> None:
@@ -141,6 +148,8 @@ class Emulator:
         gc.freeze()  # everything built so far is permanent: keep the collector's pauses short
         self.start_s = time.monotonic()
         self.link.start(self.start_s)
+        if self.mocap_config is not None and isinstance(self.link, PhysicsLink):
+            self.mocap = MocapStream(self.link.twin, self.mocap_config, self.start_s, self._seed)
         if ready is not None:
             ready()
         try:
@@ -160,6 +169,8 @@ class Emulator:
     def close(self) -> None:
         for port in self.ports:
             self._close_port(port)
+        if self.mocap is not None:
+            self.mocap.close()
 
     def _close_port(self, port: _Port) -> None:
         if port.link.is_symlink():
@@ -173,6 +184,8 @@ class Emulator:
     def _timeout(self) -> float:
         now = time.monotonic()
         deadlines = [d for p in self.ports if (d := p.bus.next_due_s()) is not None]
+        if self.mocap is not None:
+            deadlines.append(self.mocap.next_due_s())
         if self._events and self.armed_at_s is not None:
             deadlines.append(self.armed_at_s + self._events[0].at_s)
         soonest = min(deadlines, default=now + IDLE_WAKE_S)
@@ -201,6 +214,8 @@ class Emulator:
                     port.bus.receive(data, now)
                     log.debug("rx %d bytes at %.6f, next reply due %s", len(data), now, port.bus.next_due_s())
         self._fire_events(now)
+        if self.mocap is not None:
+            self.mocap.service(now)
         for port in self.ports:
             out = port.bus.pop_due(time.monotonic())
             if out:
@@ -244,6 +259,7 @@ class Emulator:
             "faults": self.faults.specs,
             "armed_at_s": None if self.armed_at_s is None else self.armed_at_s - self.start_s,
             "link": self.link.summary(),
+            "mocap": self.mocap.summary() if self.mocap is not None else None,
             "buses": {p.bus_name: asdict(p.bus.stats) for p in self.ports},
             "servos": [
                 {

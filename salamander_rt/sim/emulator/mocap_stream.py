@@ -1,0 +1,90 @@
+"""The emulator's motion capture: the twin's torso pose as NatNet frames over UDP.
+
+Frames are captured at ``rate_hz`` from the twin, stamped on the emulator's own "Motive" clock
+(seconds since the emulator started, so the host has a real clock offset to estimate), and sent
+``latency_ms`` (± ``jitter_ms``) later; ``dropout_pct`` of frames are lost; poses are sent Y-up as
+Motive does unless ``y_up`` is false.
+"""
+
+from __future__ import annotations
+
+import random
+import socket
+from dataclasses import dataclass
+
+import numpy as np
+
+from salamander_rt.mocap.axes import z_up_to_y_up
+from salamander_rt.mocap.natnet import FrameOfData, RigidBodySample, encode_frame
+from salamander_rt.sim.twin import Twin
+
+TICKS_PER_S = 10_000_000
+"""Resolution of the high-resolution stamps (Motive reports its own; 10 MHz here)."""
+
+
+@dataclass(frozen=True)
+class MocapStreamConfig:
+    host: str = "127.0.0.1"
+    port: int = 1511
+    rate_hz: float = 120.0
+    latency_ms: float = 4.0
+    jitter_ms: float = 0.5
+    dropout_pct: float = 0.0
+    body_id: int = 1
+    version: tuple[int, int] = (4, 1)
+    y_up: bool = True
+
+
+class MocapStream:
+    """Captures and sends frames from the event loop (``next_due_s`` / ``service``)."""
+
+    def __init__(self, twin: Twin, config: MocapStreamConfig, start_s: float, seed: int = 0) -> None:
+        self.twin = twin
+        self.config = config
+        self.start_s = start_s
+        self.frame_number = 0
+        self.sent = 0
+        self.dropped = 0
+        self._rng = random.Random(seed)
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._next_capture = start_s
+        self._outbox: list[tuple[float, bytes]] = []
+
+    def next_due_s(self) -> float:
+        return min([self._next_capture] + [t for t, _ in self._outbox])
+
+    def service(self, now: float) -> None:
+        while now >= self._next_capture:
+            self._capture(self._next_capture)
+            self._next_capture += 1.0 / self.config.rate_hz
+        due = [p for t, p in self._outbox if t <= now]
+        self._outbox = [(t, p) for t, p in self._outbox if t > now]
+        for packet in due:
+            self._sock.sendto(packet, (self.config.host, self.config.port))
+            self.sent += 1
+
+    def _capture(self, at: float) -> None:
+        self.frame_number += 1
+        if self._rng.random() * 100 < self.config.dropout_pct:
+            self.dropped += 1
+            return
+        position, quat = self.twin.torso_pose()
+        if self.config.y_up:
+            position, quat = z_up_to_y_up(position, quat)
+        w, x, y, z = (float(v) for v in quat)
+        motive_s = at - self.start_s
+        latency = max(0.0, self.config.latency_ms + self._rng.uniform(-1, 1) * self.config.jitter_ms) / 1000.0
+        frame = FrameOfData(
+            self.frame_number,
+            (RigidBodySample(self.config.body_id, tuple(float(v) for v in np.asarray(position)), (x, y, z, w)),),  # type: ignore[arg-type]
+            motive_s,
+            round(motive_s * TICKS_PER_S),
+            round((motive_s + latency) * TICKS_PER_S),
+        )
+        self._outbox.append((at + latency, encode_frame(frame, self.config.version)))
+
+    def summary(self) -> dict[str, int]:
+        return {"frames": self.frame_number, "sent": self.sent, "dropped": self.dropped}
+
+    def close(self) -> None:
+        self._sock.close()
