@@ -60,7 +60,7 @@ def test_one_joint_state_per_tick_without_gaps(sim_log: Path) -> None:
     assert schemas["/joint_states"] == "sensor_msgs/msg/JointState" and schemas["/tf"] == "tf2_msgs/msg/TFMessage"
     assert schemas["/mocap/torso"] == "geometry_msgs/msg/PoseStamped" and schemas["/events"] == "rcl_interfaces/msg/Log"
     js = first["/joint_states"]
-    assert list(js.name)[0] == "LF_protraction" and len(js.effort) == 9  # type: ignore[attr-defined]
+    assert next(iter(js.name)) == "LF_protraction" and len(js.effort) == 9  # type: ignore[attr-defined]
     assert "<robot" in first["/robot_description"].data  # type: ignore[attr-defined]
     assert len(stamps["/diagnostics"]) == ticks // 100
 

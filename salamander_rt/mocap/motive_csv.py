@@ -30,9 +30,10 @@ class MocapTake:
     valid: NDArray[np.bool_]
 
 
-def _row(rows: list[list[str]], first: str, path: Path) -> int:
+def _row(rows: list[list[str]], label: str, path: Path) -> int:
+    """The header row labelled ``label`` (Motive puts ``Type``/``Name``/``ID`` in the second column)."""
     for i, row in enumerate(rows):
-        if row and row[0].strip() == first:
+        if any(cell.strip() == label for cell in row[:2]):
             return i
     raise SalamanderError(f"{path}: no '{first}' header row; is this a Motive CSV export?")
 
