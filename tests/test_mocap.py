@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import socket
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -61,15 +62,19 @@ def test_other_messages_are_ignored_and_bad_sizes_refused() -> None:
         decode_frame(packet[:-3])
 
 
+@pytest.fixture(scope="module")
+def listening() -> Iterator[NatNetSource]:
+    source = NatNetSource(port=0)
+    yield source
+    source.close()
+
+
 @settings(max_examples=300, deadline=None)
-@given(st.binary(max_size=300))
-def test_random_packets_never_crash_the_source(data: bytes) -> None:
-    source = NatNetSource.__new__(NatNetSource)  # the parsing path only, no socket
-    source.version, source.body_id, source.bad_packets = (4, 1), 1, 0
-    try:
-        decode_frame(data)
-    except NatNetDecodeError:
-        pass
+@given(data=st.binary(max_size=300))
+def test_random_packets_never_crash_the_source(listening: NatNetSource, data: bytes) -> None:
+    before = listening.frames + listening.bad_packets
+    listening.handle_packet(data, time.monotonic())  # the receiver thread's own path
+    assert listening.frames + listening.bad_packets - before <= 1
 
 
 @settings(max_examples=200, deadline=None)
@@ -154,7 +159,8 @@ def test_multicast_source_joins_the_group() -> None:
         source.close()
 
 
-MOTIVE_CSV = """Format Version,1.23,Take Name,walk_001,Capture Frame Rate,120.000000,Rotation Type,Quaternion,Length Units,Meters
+MOTIVE_CSV = """Format Version,1.23,Take Name,walk_001,Capture Frame Rate,120.000000,Rotation Type,Quaternion,\
+Length Units,Meters
 
 ,Type,Rigid Body,Rigid Body,Rigid Body,Rigid Body,Rigid Body,Rigid Body,Rigid Body,Marker
 ,Name,torso,torso,torso,torso,torso,torso,torso,torso:Marker1

@@ -35,7 +35,7 @@ def _row(rows: list[list[str]], label: str, path: Path) -> int:
     for i, row in enumerate(rows):
         if any(cell.strip() == label for cell in row[:2]):
             return i
-    raise SalamanderError(f"{path}: no '{first}' header row; is this a Motive CSV export?")
+    raise SalamanderError(f"{path}: no '{label}' header row; is this a Motive CSV export?")
 
 
 def read_motive_csv(path: Path, body: str, y_up: bool = True) -> MocapTake:
