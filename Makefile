@@ -26,6 +26,7 @@ test: install
 bench: install
 	$(BIN)/python bench/sim_speed.py
 	$(BIN)/python bench/bus_time.py
+	$(BIN)/python bench/logging_cost.py
 
 lint: install
 	$(BIN)/ruff check salamander_rt tests bench scripts

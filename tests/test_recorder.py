@@ -142,3 +142,61 @@ def test_kill_9_loses_at_most_a_second_and_a_half(tmp_path: Path) -> None:
     assert not report.finished and report.gaps == 0
     done = run_cli("log", "info", str(path))
     assert "NOT finished" in done.stdout and "a recovery read got" in done.stdout
+
+
+@pytest.fixture(scope="module")
+def hil_log(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, object]]:
+    """60 s on the dynamixel backend against the emulator, with the twin's torso over NatNet."""
+    import json
+    import socket
+
+    from tests.hil import EmulatorProcess
+
+    tmp = tmp_path_factory.mktemp("hil-log")
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    mocap = f"127.0.0.1:{port}"
+    with EmulatorProcess(tmp, "--physics", "--realtime-priority", "20", "--mocap", mocap) as emulator:
+        out = tmp / "run.json"
+        path = run_logged(
+            tmp,
+            "--backend",
+            "dynamixel",
+            "--port",
+            str(emulator.link),
+            "--duration",
+            "60",
+            "--mocap",
+            mocap,
+            "--json",
+            str(out),
+        )
+        emulator.stop()
+    return path, json.loads(out.read_text())
+
+
+def test_hil_log_has_every_tick_and_the_mocap_body(hil_log: tuple[Path, dict[str, object]], tmp_path: Path) -> None:
+    from rerun.chunk import RrdReader
+
+    path, result = hil_log
+    stamps: dict[str, list[int]] = defaultdict(list)
+    with path.open("rb") as f:
+        for _, channel, message, _ in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            stamps[channel.topic].append(message.log_time)
+    overruns = int(result["overruns"])  # type: ignore[call-overload]
+    assert len(stamps["/joint_states"]) + overruns == round(61.0 / 0.01)
+    gaps = np.diff(stamps["/joint_states"]) / 1e6
+    assert int(np.sum(gaps > 15.0)) <= overruns  # a missing message is only ever a counted overrun
+    assert len(stamps["/mocap/torso"]) > 5000  # NatNet at 120 Hz, one new capture per tick
+    assert result["forward_displacement_m"] > 1.5  # type: ignore[operator]  # metrics from mocap
+    rrd = tmp_path / "hil.rrd"
+    done = subprocess.run(
+        [RERUN, "mcap", "convert", str(path), "-o", str(rrd)], capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    columns: dict[str, set[str]] = defaultdict(set)
+    for chunk in RrdReader(str(rrd)).stream():
+        columns[str(chunk.entity_path)].update(field.name for field in chunk.to_record_batch().schema)
+    assert "InstancePoses3D:translations" in columns["/mocap/torso"]
+    assert "Scalars:scalars" in columns["/joint_states/effort"]

@@ -22,11 +22,13 @@ from pathlib import Path
 from typing import Any, BinaryIO
 
 import numpy as np
-from mcap_ros2.writer import Writer
+from mcap.well_known import SchemaEncoding
+from mcap.writer import CompressionType, Writer
 from numpy.typing import NDArray
 
+from salamander_rt import __version__
 from salamander_rt.config import LEGS, RobotConfig
-from salamander_rt.record import messages as msg
+from salamander_rt.record import cdr
 from salamander_rt.record.schemas import POSE_STAMPED, SCHEMAS, TOPICS
 from salamander_rt.record.tick import TickRecord
 
@@ -91,12 +93,17 @@ class Recorder:
         self._epoch_ns = time.time_ns()
         self._clock0 = clock_now_s
         self._file: BinaryIO = open(path, "wb")  # noqa: SIM115 - closed in close(); flushed every tick
-        self._writer = Writer(self._file, chunk_size=chunk_size)
-        self._schemas = {name: self._writer.register_msgdef(name, text) for name, text in SCHEMAS.items()}
+        self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._writer.start(profile="ros2", library=f"salamander-rt {__version__}")
+        self._schemas = {
+            name: self._writer.register_schema(name, SchemaEncoding.ROS2, text.encode())
+            for name, text in SCHEMAS.items()
+        }
+        self._channels: dict[str, int] = {}
         for name, data in metadata.items():
             self._writer.add_metadata(name, data)
         if robot_description is not None:
-            self._write("/robot_description", {"data": robot_description}, self._epoch_ns)
+            self._write("/robot_description", cdr.string(robot_description), self._epoch_ns)
         self._last_phase = ""
         self._last_capture: dict[str, float] = {}
         self._ticks = 0
@@ -127,7 +134,7 @@ class Recorder:
         self._thread.join()
         info = {"dropped_records": str(self.dropped), "written_messages": str(self.written), "ticks": str(self._ticks)}
         self._writer.add_metadata("run_summary", info | (summary or {}))
-        self._writer.finish()  # type: ignore[no-untyped-call]
+        self._writer.finish()
         self._file.close()
         if self.dropped:
             log.warning("recorder dropped %d record(s): the writer could not keep up", self.dropped)
@@ -136,9 +143,12 @@ class Recorder:
     def _time_ns(self, clock_s: float) -> int:
         return self._epoch_ns + round((clock_s - self._clock0) * 1e9)
 
-    def _write(self, topic: str, message: dict[str, object], time_ns: int, datatype: str | None = None) -> None:
-        schema = self._schemas[datatype or TOPICS[topic]]
-        self._writer.write_message(topic, schema, message, log_time=time_ns, publish_time=time_ns)
+    def _write(self, topic: str, data: bytes, time_ns: int, datatype: str | None = None) -> None:
+        channel = self._channels.get(topic)
+        if channel is None:
+            channel = self._writer.register_channel(topic, "cdr", self._schemas[datatype or TOPICS[topic]])
+            self._channels[topic] = channel
+        self._writer.add_message(channel, log_time=time_ns, data=data, publish_time=time_ns)
         self.written += 1
 
     def _run(self) -> None:
@@ -157,36 +167,24 @@ class Recorder:
 
     def _write_event(self, event: Event) -> None:
         t = self._time_ns(event.time_s)
-        self._write("/events", msg.log_message(t, event.level, "salamander_rt", event.text), t)
+        self._write("/events", cdr.log(t, event.level, "salamander_rt", event.text), t)
 
     def _write_tick(self, r: TickRecord) -> None:
         t = self._time_ns(r.time_s)
         self._ticks += 1
         self._lateness_max_s = max(self._lateness_max_s, r.lateness_s)
         if r.run_phase != self._last_phase:
-            self._write("/events", msg.log_message(t, LOG_INFO, "loop", f"state: {r.run_phase}"), t)
+            self._write("/events", cdr.log(t, LOG_INFO, "loop", f"state: {r.run_phase}"), t)
             self._last_phase = r.run_phase
         f = r.frame
         self._write(
-            "/joint_states", msg.joint_state(t, self.names, f.position_rad, f.velocity_rad_s, f.load_estimate), t
+            "/joint_states", cdr.joint_state(t, self.names, f.position_rad, f.velocity_rad_s, f.load_estimate), t
         )
-        self._write("/joint_commands", msg.joint_state(t, self.names, r.command.position_rad), t)
+        self._write("/joint_commands", cdr.joint_state(t, self.names, r.command.position_rad, None, None), t)
         walking = r.run_phase == "walk" and self.stance is not None
         stance = self.stance(r.gait_phase) if walking and self.stance else [True] * len(LEGS)
-        self._write(
-            "/gait",
-            {
-                "header": msg.header(t),
-                "run_phase": r.run_phase,
-                "phase": r.gait_phase,
-                "legs": list(LEGS),
-                "stance": [bool(s) for s in stance],
-                "frequency_hz": self.gait.frequency_hz,
-                "duty_factor": self.gait.duty_factor,
-                "phase_offset": self.gait.phase_offset,
-            },
-            t,
-        )
+        gait = (self.gait.frequency_hz, self.gait.duty_factor, self.gait.phase_offset)
+        self._write("/gait", cdr.gait_state(t, r.run_phase, r.gait_phase, LEGS, stance, gait), t)
         if r.mocap is not None:
             self._write_mocap(r, t)
         if self._ticks % DIAGNOSTICS_EVERY_TICKS == 0:
@@ -199,30 +197,29 @@ class Recorder:
             self._last_capture[pose.body] = pose.capture_time_s
             # capture time relative to the frame's stamp: both are on the backend's time base
             captured = t - round((r.frame.stamp_s - pose.capture_time_s) * 1e9)
-            self._write(f"/mocap/{pose.body}", msg.pose_stamped(captured, pose), t, POSE_STAMPED)
+            data = cdr.pose_stamped(captured, "world", pose.position_m.tolist(), pose.quaternion_wxyz.tolist())
+            self._write(f"/mocap/{pose.body}", data, t, POSE_STAMPED)
         if self.kinematics is not None and pose.valid:
             frames = self.kinematics(r.frame.position_rad, pose.position_m, pose.quaternion_wxyz)
-            transforms = [msg.transform(t, fr.parent, fr.child, fr.translation_m, fr.rotation_wxyz) for fr in frames]
-            self._write("/tf", {"transforms": transforms}, t)
+            self._write(
+                "/tf",
+                cdr.tf_message(t, ((fr.parent, fr.child, fr.translation_m, fr.rotation_wxyz) for fr in frames)),
+                t,
+            )
 
     def _write_diagnostics(self, r: TickRecord, t: int) -> None:
         f = r.frame
-        status = []
+        statuses: list[tuple[int, str, str, list[tuple[str, str]]]] = []
         for i, name in enumerate(self.names):
-            values: dict[str, float | int | str] = {
-                "stale": int(f.stale[i]),
-                "load_estimate": float(f.load_estimate[i]),
-            }
+            values = [("stale", str(int(f.stale[i]))), ("load_estimate", f"{f.load_estimate[i]:.3f}")]
             if f.voltage_v is not None and f.temperature_c is not None:
-                values |= {"voltage_v": float(f.voltage_v[i]), "temperature_c": float(f.temperature_c[i])}
-            status.append(
-                msg.diagnostic_status(f"servo/{name}", 1 if f.stale[i] else 0, "stale" if f.stale[i] else "ok", values)
-            )
-        loop: dict[str, float | int | str] = {
-            "overruns": r.overruns,
-            "lateness_max_us": self._lateness_max_s * 1e6,
-            "dropped_records": self.dropped,
-        }
-        status.append(msg.diagnostic_status("loop", 1 if r.overruns else 0, "timing", loop))
+                values += [("voltage_v", f"{f.voltage_v[i]:.1f}"), ("temperature_c", f"{f.temperature_c[i]:.0f}")]
+            statuses.append((1 if f.stale[i] else 0, f"servo/{name}", "stale" if f.stale[i] else "ok", values))
+        loop = [
+            ("overruns", str(r.overruns)),
+            ("lateness_max_us", f"{self._lateness_max_s * 1e6:.0f}"),
+            ("dropped_records", str(self.dropped)),
+        ]
+        statuses.append((1 if r.overruns else 0, "loop", "timing", loop))
         self._lateness_max_s = 0.0
-        self._write("/diagnostics", {"header": msg.header(t), "status": status}, t)
+        self._write("/diagnostics", cdr.diagnostic_array(t, statuses), t)
