@@ -134,7 +134,7 @@ class Recorder:
         self._thread.join()
         info = {"dropped_records": str(self.dropped), "written_messages": str(self.written), "ticks": str(self._ticks)}
         self._writer.add_metadata("run_summary", info | (summary or {}))
-        self._writer.finish()
+        self._writer.finish()  # type: ignore[no-untyped-call]
         self._file.close()
         if self.dropped:
             log.warning("recorder dropped %d record(s): the writer could not keep up", self.dropped)
