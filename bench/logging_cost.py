@@ -83,9 +83,8 @@ def main() -> None:
     run_rate = statistics.median(rates)
     print(f"loop lateness at 100 Hz, real-time sim, {args.rounds} x {args.seconds:g} s per mode (medians):")
     print(f"  {'figure':<46}{'no logging':>12}{'logging':>12}")
-    print(
-        f"  {'wake-up lateness p50 (us)':<46}{statistics.median(p50['off']):>12.1f}{statistics.median(p50['on']):>12.1f}"
-    )
+    off50, on50 = statistics.median(p50["off"]), statistics.median(p50["on"])
+    print(f"  {'wake-up lateness p50 (us)':<46}{off50:>12.1f}{on50:>12.1f}")
     print(f"  {'wake-up lateness p99 (us)':<46}{off99:>12.1f}{on99:>12.1f}")
     print(f"  {'p99 increase (us)':<46}{on99 - off99:>24.1f}   (goal <= 100)")
     print(f"  {'run message rate (msg/s)':<46}{run_rate:>24.0f}")
