@@ -15,6 +15,7 @@ from salamander_rt.config import Calibration, load_calibration
 from salamander_rt.errors import SalamanderError
 
 if TYPE_CHECKING:
+    from salamander_rt.mocap.natnet_source import NatNetSource
     from salamander_rt.sim.emulator.mocap_stream import MocapStreamConfig
 
 log = logging.getLogger("salamander_rt")
@@ -148,12 +149,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     _print_joint_table(calibration)
     pacing = ", real time" if args.realtime else ""
     clock = make_clock(backend, args.realtime)
-    mocap = None
-    if args.mocap is not None:
-        from salamander_rt.mocap.natnet_source import NatNetSource
-
-        address, port = _host_port(args.mocap, "--mocap")
-        mocap = NatNetSource(body_id=args.mocap_body, address=address, port=port)
+    mocap = _open_mocap(args)
     recorder = None
     if not args.no_log:
         path = default_log_path(args.log, args.backend)
@@ -167,6 +163,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
             lossless=isinstance(clock, SimClock),
         )
         print(f"logging to {path}")
+        if mocap is not None:
+            mocap.events = recorder.event
     print(f"walking {args.duration:g} s on {args.backend} (spine {args.spine}{pacing}) ...", flush=True)
     outcome = "error"
     try:
@@ -191,6 +189,19 @@ def _cmd_run(args: argparse.Namespace) -> int:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result.as_dict(), indent=2) + "\n", encoding="utf-8")
     return 0
+
+
+def _open_mocap(args: argparse.Namespace) -> NatNetSource | None:
+    """The NatNet listener, opened before anything is logged or energised."""
+    if args.mocap is None:
+        return None
+    from salamander_rt.mocap.natnet_source import NatNetSource
+
+    address, port = _host_port(args.mocap, "--mocap")
+    try:
+        return NatNetSource(body_id=args.mocap_body, address=address, port=port)
+    except OSError as exc:
+        raise SalamanderError(f"--mocap {args.mocap}: cannot listen there ({exc.strerror}); pick a free port") from None
 
 
 def _print_result(values: dict[str, object]) -> None:

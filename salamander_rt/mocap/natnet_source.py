@@ -28,6 +28,8 @@ log = logging.getLogger(__name__)
 
 EventSink = Callable[[float, int, str], None]
 WARN = 30
+OFFSET_REPORT_S = 0.001
+"""Report the clock-offset estimate when it first exists and whenever it improves by more than this."""
 
 
 class NatNetSource(MocapSource):
@@ -100,6 +102,9 @@ class NatNetSource(MocapSource):
         if sample is None or not sample.tracking_valid:
             return
         offset = received_s - frame.timestamp_s
+        first = self.offset_s is None
+        if self.offset_s is None or offset < self.offset_s - OFFSET_REPORT_S:
+            self._report_offset(received_s, offset, first)
         self.offset_s = offset if self.offset_s is None else min(self.offset_s, offset)
         x, y, z, w = sample.quat_xyzw
         position, quat = np.asarray(sample.position), np.array([w, x, y, z])
@@ -110,6 +115,12 @@ class NatNetSource(MocapSource):
             self._latest = pose
             self._received_at = received_s
             self.frames += 1
+
+    def _report_offset(self, now: float, offset: float, first: bool) -> None:
+        text = f"mocap clock offset {'estimated' if first else 'revised'}: host = Motive + {offset:.6f} s"
+        log.info("%s", text)
+        if self.events is not None:
+            self.events(now, 20, text)
 
     def latest(self) -> MocapPose | None:
         now = self.clock()
