@@ -179,6 +179,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
             mocap=mocap,
         )
         outcome = "completed"
+    except SalamanderError as exc:
+        if recorder is not None:
+            recorder.event(clock.now(), 40, f"run stopped: {exc}")
+        raise
     finally:
         if mocap is not None:
             mocap.close()
