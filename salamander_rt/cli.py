@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 from salamander_rt import __version__
 from salamander_rt.config import Calibration, load_calibration
 from salamander_rt.errors import SalamanderError
+from salamander_rt.realtime import use_realtime_priority
 
 if TYPE_CHECKING:
     from salamander_rt.mocap.natnet_source import NatNetSource
@@ -69,6 +70,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="ADDR:PORT",
         help="NatNet stream to listen to (unicast address or multicast group)",
+    )
+    run.add_argument(
+        "--realtime-priority",
+        type=int,
+        default=0,
+        metavar="N",
+        help="run the control loop's thread at SCHED_FIFO priority N (needs root or LimitRTPRIO)",
     )
     run.add_argument("--mocap-body", type=int, default=1, metavar="ID", help="rigid body id of the torso (default 1)")
 
@@ -166,6 +174,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if mocap is not None:
             mocap.events = recorder.event
     print(f"walking {args.duration:g} s on {args.backend} (spine {args.spine}{pacing}) ...", flush=True)
+    if args.realtime_priority:
+        use_realtime_priority(args.realtime_priority, "control loop")  # this thread only: set after the others
     outcome = "error"
     try:
         result = run_walk(
@@ -312,7 +322,7 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
     )
     emulator.install_signals()
     if args.realtime_priority:
-        emulator.use_realtime_priority(args.realtime_priority)
+        use_realtime_priority(args.realtime_priority, "emulator")
     emulator.open()
 
     mode = "physics" if args.physics else "static"

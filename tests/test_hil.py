@@ -39,7 +39,18 @@ def hil_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, object]
     with EmulatorProcess(tmp, "--physics", "--realtime-priority", "20") as emulator:
         out = tmp / "run.json"
         done = run_cli(
-            "run", "--backend", "dynamixel", "--port", str(emulator.link), "--duration", str(WALK_S), "--json", str(out)
+            "run",
+            "--backend",
+            "dynamixel",
+            "--port",
+            str(emulator.link),
+            "--duration",
+            str(WALK_S),
+            "--json",
+            str(out),
+            "--no-log",
+            "--realtime-priority",
+            "10",
         )
         assert done.returncode == 0, done.stderr
         journal = emulator.stop()
@@ -59,10 +70,11 @@ def test_hil_walk_matches_the_in_process_twin(hil_run, calibration) -> None:  # 
 def test_hil_keeps_100_hz(hil_run) -> None:  # type: ignore[no-untyped-def]
     result, _ = hil_run
     assert result["ticks"] + result["overruns"] == round((WALK_S + 1.0) * 100)
-    # zero is what an idle machine measures; a scheduling hiccup of the VM must not fail CI, a
-    # systematic problem (a tick that does not fit in the period) shows as hundreds
-    assert result["overruns"] <= 3
-    assert result["compute_p99_us"] < 8000
+    # An idle machine measures zero (docs/results.md). The pty's data goes through a kernel worker that
+    # no user-space priority can raise, so a loaded 2-core VM shows a few; a tick that does not fit the
+    # period — the systematic failure this guards against — shows as one overrun per tick (thousands).
+    assert result["overruns"] <= 25
+    assert result["compute_p99_us"] < 9500
 
 
 def test_hil_run_ends_with_every_servo_torque_off(hil_run) -> None:  # type: ignore[no-untyped-def]

@@ -171,6 +171,8 @@ def hil_log(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, o
             mocap,
             "--json",
             str(out),
+            "--realtime-priority",
+            "10",
         )
         emulator.stop()
     return path, json.loads(out.read_text())

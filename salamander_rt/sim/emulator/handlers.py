@@ -25,6 +25,14 @@ def _u16(data: bytes, offset: int) -> int:
     return data[offset] | data[offset + 1] << 8
 
 
+def _sync_write(bus: EmulatedBus, servos: list[EmulatedServo], address: int, length: int, blocks: bytes) -> None:
+    """Sync write: ``blocks`` is ``[id, data × length]…``; each listed servo applies its block, no reply."""
+    for i in range(0, len(blocks) - length, length + 1):
+        for servo in (s for s in servos if s.servo_id == blocks[i]):
+            servo.write(address, blocks[i + 1 : i + 1 + length])
+            bus.written(servo)
+
+
 # -- Protocol 1.0 (AX-12A) -----------------------------------------------------------------------------
 def handle_protocol1(bus: EmulatedBus, packet: p1.Packet) -> Replies:
     inst, params = packet.instruction, packet.params
@@ -67,11 +75,7 @@ def _one_protocol1(bus: EmulatedBus, servo: EmulatedServo, inst: int, params: by
 def _broadcast_protocol1(bus: EmulatedBus, inst: int, params: bytes) -> None:
     servos = bus.servos_of(1)
     if inst == p1.Instruction.SYNC_WRITE and len(params) >= 2:
-        address, length = params[0], params[1]
-        for i in range(2, len(params) - length, length + 1):
-            for servo in (s for s in servos if s.servo_id == params[i]):
-                servo.write(address, params[i + 1 : i + 1 + length])
-                bus.written(servo)
+        _sync_write(bus, servos, params[0], params[1], params[2:])
     elif inst == p1.Instruction.WRITE and len(params) >= 2:
         for servo in servos:
             servo.write(params[0], params[1:])
@@ -149,11 +153,7 @@ def _one_protocol2(bus: EmulatedBus, servo: EmulatedServo, inst: int, params: by
 def _broadcast_protocol2(bus: EmulatedBus, inst: int, params: bytes) -> None:
     servos = bus.servos_of(2)
     if inst == p2.Instruction.SYNC_WRITE and len(params) >= 4:
-        address, length = _u16(params, 0), _u16(params, 2)
-        for i in range(4, len(params) - length, length + 1):
-            for servo in (s for s in servos if s.servo_id == params[i]):
-                servo.write(address, params[i + 1 : i + 1 + length])
-                bus.written(servo)
+        _sync_write(bus, servos, _u16(params, 0), _u16(params, 2), params[4:])
     elif inst == p2.Instruction.WRITE and len(params) >= 3:
         for servo in servos:
             servo.write(_u16(params, 0), params[2:])

@@ -19,6 +19,9 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 
+from salamander_rt.sim.emulator import stream
+from salamander_rt.sim.emulator.stream import Scan as Scan
+
 HEADER = b"\xff\xff"
 BROADCAST_ID = 0xFE
 MAX_ID = 0xFD
@@ -108,27 +111,8 @@ def encode_packet(packet: Packet) -> bytes:
     return _frame(packet.servo_id, packet.instruction, packet.params)
 
 
-class Scan(enum.Enum):
-    """Outcome of trying to decode a frame at one buffer position."""
-
-    NEED_MORE = enum.auto()
-    """Consistent so far but incomplete: wait for more bytes."""
-    REJECT = enum.auto()
-    """Not a frame start (bad header, ID or LEN): resynchronise one byte later."""
-    BAD_CHECK = enum.auto()
-    """A complete frame whose checksum/CRC is wrong: count it, resynchronise one byte later."""
-    MALFORMED = enum.auto()
-    """Checksum/CRC fine but the content is invalid (Protocol 2.0 stuffing): count it, resync."""
-    OK = enum.auto()
-
-
-@dataclass(frozen=True)
-class Decoded:
+class Decoded(stream.Decoded[Packet]):
     """Result of :func:`decode_at`: ``packet`` and ``length`` (bytes used) are set only for OK."""
-
-    scan: Scan
-    packet: Packet | None = None
-    length: int = 0
 
 
 def decode_at(buf: bytes | bytearray, pos: int) -> Decoded:
@@ -153,7 +137,7 @@ def decode_at(buf: bytes | bytearray, pos: int) -> Decoded:
     return Decoded(Scan.OK, packet, total)
 
 
-class Parser:
+class Parser(stream.StreamParser[Packet]):
     """Streaming Protocol 1.0 parser.
 
     :meth:`feed` takes bytes as they arrive and returns the frames completed so far, in order;
@@ -165,54 +149,22 @@ class Parser:
     to reject it; :meth:`flush` (for a line that went idle) gives up on any incomplete frame.
     """
 
+    HEADER = HEADER
+
     def __init__(self) -> None:
-        self._buf = bytearray()
+        super().__init__()
         self.checksum_errors = 0
-        self.discarded_bytes = 0
 
     @property
     def bad_packets(self) -> int:
         """Complete frames dropped for a bad checksum."""
         return self.checksum_errors
 
-    @property
-    def pending(self) -> int:
-        """Bytes buffered towards an incomplete frame."""
-        return len(self._buf)
+    def _decode_at(self, buf: bytearray, pos: int) -> Decoded:
+        """The module's :func:`decode_at`."""
+        return decode_at(buf, pos)
 
-    def feed(self, data: bytes) -> list[Packet]:
-        """Add ``data`` to the stream; return every frame it completes."""
-        self._buf += data
-        return self._scan(final=False)
-
-    def flush(self) -> list[Packet]:
-        """The line is idle: treat incomplete frames as garbage, return what lies behind them."""
-        return self._scan(final=True)
-
-    def _scan(self, *, final: bool) -> list[Packet]:
-        buf = self._buf
-        out: list[Packet] = []
-        pos = 0
-        while True:
-            start = buf.find(HEADER, pos)
-            if start < 0:
-                # keep a trailing FF: it may be the first header byte of the next feed
-                keep = 1 if not final and len(buf) > pos and buf[-1] == 0xFF else 0
-                self.discarded_bytes += len(buf) - keep - pos
-                pos = len(buf) - keep
-                break
-            self.discarded_bytes += start - pos
-            result = decode_at(buf, start)
-            if result.scan is Scan.OK and result.packet is not None:
-                out.append(result.packet)
-                pos = start + result.length
-                continue
-            if result.scan is Scan.NEED_MORE and not final:
-                pos = start
-                break
-            if result.scan is Scan.BAD_CHECK:
-                self.checksum_errors += 1
-            self.discarded_bytes += 1
-            pos = start + 1
-        del buf[:pos]
-        return out
+    def _count_bad(self, scan: Scan, buf: bytearray, pos: int) -> None:
+        """Count a bad frame in ``checksum_errors``."""
+        if scan is Scan.BAD_CHECK:
+            self.checksum_errors += 1

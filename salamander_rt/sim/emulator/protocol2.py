@@ -22,7 +22,8 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 
-from salamander_rt.sim.emulator.protocol1 import Scan
+from salamander_rt.sim.emulator import stream
+from salamander_rt.sim.emulator.stream import Scan
 
 HEADER = b"\xff\xff\xfd\x00"
 BROADCAST_ID = 0xFE
@@ -166,13 +167,8 @@ def encode_packet(packet: Packet) -> bytes:
     return encode_instruction(packet.servo_id, packet.instruction, packet.params)
 
 
-@dataclass(frozen=True)
-class Decoded:
+class Decoded(stream.Decoded[Packet]):
     """Result of :func:`decode_at`: ``packet`` and ``length`` (bytes used) are set only for OK."""
-
-    scan: Scan
-    packet: Packet | None = None
-    length: int = 0
 
 
 def decode_at(buf: bytes | bytearray, pos: int) -> Decoded:
@@ -208,13 +204,10 @@ def decode_at(buf: bytes | bytearray, pos: int) -> Decoded:
 
 def partial_header(buf: bytes | bytearray, pos: int) -> int:
     """How many bytes at the end of ``buf[pos:]`` could begin a header (0–3)."""
-    for size in (3, 2, 1):
-        if len(buf) - pos >= size and buf.endswith(HEADER[:size]):
-            return size
-    return 0
+    return stream.partial_header(buf, pos, HEADER)
 
 
-class Parser:
+class Parser(stream.StreamParser[Packet]):
     """Streaming Protocol 2.0 parser.
 
     :meth:`feed` takes bytes as they arrive and returns the frames completed so far, in order;
@@ -226,56 +219,25 @@ class Parser:
     :meth:`flush` (for a line that went idle) gives up on any incomplete frame.
     """
 
+    HEADER = HEADER
+
     def __init__(self) -> None:
-        self._buf = bytearray()
+        super().__init__()
         self.crc_errors = 0
         self.stuffing_errors = 0
-        self.discarded_bytes = 0
 
     @property
     def bad_packets(self) -> int:
         """Complete frames dropped for a bad CRC or bad stuffing."""
         return self.crc_errors + self.stuffing_errors
 
-    @property
-    def pending(self) -> int:
-        """Bytes buffered towards an incomplete frame."""
-        return len(self._buf)
+    def _decode_at(self, buf: bytearray, pos: int) -> Decoded:
+        """The module's :func:`decode_at`."""
+        return decode_at(buf, pos)
 
-    def feed(self, data: bytes) -> list[Packet]:
-        """Add ``data`` to the stream; return every frame it completes."""
-        self._buf += data
-        return self._scan(final=False)
-
-    def flush(self) -> list[Packet]:
-        """The line is idle: treat incomplete frames as garbage, return what lies behind them."""
-        return self._scan(final=True)
-
-    def _scan(self, *, final: bool) -> list[Packet]:
-        buf = self._buf
-        out: list[Packet] = []
-        pos = 0
-        while True:
-            start = buf.find(HEADER, pos)
-            if start < 0:
-                keep = 0 if final else partial_header(buf, pos)
-                self.discarded_bytes += len(buf) - keep - pos
-                pos = len(buf) - keep
-                break
-            self.discarded_bytes += start - pos
-            result = decode_at(buf, start)
-            if result.scan is Scan.OK and result.packet is not None:
-                out.append(result.packet)
-                pos = start + result.length
-                continue
-            if result.scan is Scan.NEED_MORE and not final:
-                pos = start
-                break
-            if result.scan is Scan.BAD_CHECK:
-                self.crc_errors += 1
-            elif result.scan is Scan.MALFORMED:
-                self.stuffing_errors += 1
-            self.discarded_bytes += 1
-            pos = start + 1
-        del buf[:pos]
-        return out
+    def _count_bad(self, scan: Scan, buf: bytearray, pos: int) -> None:
+        """Count a bad frame in ``crc_errors`` or ``stuffing_errors``."""
+        if scan is Scan.BAD_CHECK:
+            self.crc_errors += 1
+        elif scan is Scan.MALFORMED:
+            self.stuffing_errors += 1

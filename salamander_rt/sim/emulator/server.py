@@ -129,16 +129,6 @@ class Emulator:
             tmp.replace(port.link)  # atomic: the link appears only when it works
             log.info("bus %s: %s -> %s", port.bus_name, port.link, target)
 
-    def use_realtime_priority(self, priority: int) -> bool:
-        """SCHED_FIFO for the emulator process; a warning (and normal scheduling) where not permitted."""
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-        except (PermissionError, OSError) as exc:
-            log.warning("SCHED_FIFO %d not permitted (%s); the emulator runs with normal scheduling", priority, exc)
-            return False
-        log.info("emulator runs at SCHED_FIFO priority %d", priority)
-        return True
-
     def stop(self, *_: object) -> None:
         self._stop = True
 

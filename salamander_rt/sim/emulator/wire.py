@@ -13,7 +13,8 @@ from __future__ import annotations
 
 from salamander_rt.sim.emulator import protocol1 as p1
 from salamander_rt.sim.emulator import protocol2 as p2
-from salamander_rt.sim.emulator.protocol1 import Scan
+from salamander_rt.sim.emulator import stream
+from salamander_rt.sim.emulator.stream import Decoded, Scan
 
 AnyPacket = p1.Packet | p2.Packet
 """A decoded frame of either protocol."""
@@ -33,7 +34,7 @@ def protocol_at(buf: bytes | bytearray, pos: int) -> int | None:
     return 2 if buf[pos + 3] == 0x00 else 1
 
 
-class MixedParser:
+class MixedParser(stream.StreamParser[tuple[int, AnyPacket]]):
     """Streaming parser for a line with Protocol 1.0 and 2.0 traffic.
 
     :meth:`feed` returns ``(protocol, packet)`` pairs (protocol 1 or 2) in stream order; frames may
@@ -44,68 +45,39 @@ class MixedParser:
     line that went idle) gives up on incomplete frames, e.g. a false header in garbage.
     """
 
+    HEADER = p1.HEADER
+    """``FF FF``, the prefix of both protocols' headers; :func:`protocol_at` tells them apart."""
+
     def __init__(self) -> None:
-        self._buf = bytearray()
+        super().__init__()
         self.checksum_errors = 0
         self.crc_errors = 0
         self.stuffing_errors = 0
-        self.discarded_bytes = 0
 
     @property
     def bad_packets(self) -> int:
         """Complete frames of either protocol dropped for a failed check."""
         return self.checksum_errors + self.crc_errors + self.stuffing_errors
 
-    @property
-    def pending(self) -> int:
-        """Bytes buffered towards an incomplete frame."""
-        return len(self._buf)
+    def _decode_at(self, buf: bytearray, pos: int) -> Decoded[tuple[int, AnyPacket]]:
+        """Classify the candidate with :func:`protocol_at`, decode it with that protocol, tag the packet.
 
-    def feed(self, data: bytes) -> list[tuple[int, AnyPacket]]:
-        """Add ``data`` to the stream; return every frame it completes, tagged with its protocol."""
-        self._buf += data
-        return self._scan(final=False)
+        A candidate too short to classify is NEED_MORE (so :meth:`flush` drops it like any other).
+        """
+        protocol = protocol_at(buf, pos)
+        if protocol is None:  # FF FF or FF FF FD at the very end
+            return Decoded(Scan.NEED_MORE)
+        result = p1.decode_at(buf, pos) if protocol == 1 else p2.decode_at(buf, pos)
+        if result.packet is None:
+            return Decoded(result.scan)
+        return Decoded(result.scan, (protocol, result.packet), result.length)
 
-    def flush(self) -> list[tuple[int, AnyPacket]]:
-        """The line is idle: treat incomplete frames as garbage, return what lies behind them."""
-        return self._scan(final=True)
-
-    def _scan(self, *, final: bool) -> list[tuple[int, AnyPacket]]:
-        buf = self._buf
-        out: list[tuple[int, AnyPacket]] = []
-        pos = 0
-        while True:
-            start = buf.find(p1.HEADER, pos)
-            if start < 0:
-                keep = 1 if not final and len(buf) > pos and buf[-1] == 0xFF else 0
-                self.discarded_bytes += len(buf) - keep - pos
-                pos = len(buf) - keep
-                break
-            self.discarded_bytes += start - pos
-            protocol = protocol_at(buf, start)
-            if protocol is None:  # FF FF or FF FF FD at the very end
-                if not final:
-                    pos = start
-                    break
-                self.discarded_bytes += 1
-                pos = start + 1
-                continue
-            result = p1.decode_at(buf, start) if protocol == 1 else p2.decode_at(buf, start)
-            if result.scan is Scan.OK and result.packet is not None:
-                out.append((protocol, result.packet))
-                pos = start + result.length
-                continue
-            if result.scan is Scan.NEED_MORE and not final:
-                pos = start
-                break
-            if result.scan is Scan.BAD_CHECK:
-                if protocol == 1:
-                    self.checksum_errors += 1
-                else:
-                    self.crc_errors += 1
-            elif result.scan is Scan.MALFORMED:
-                self.stuffing_errors += 1
-            self.discarded_bytes += 1
-            pos = start + 1
-        del buf[:pos]
-        return out
+    def _count_bad(self, scan: Scan, buf: bytearray, pos: int) -> None:
+        """Count a bad frame in its protocol's counter (the buffer is unchanged, so re-classify it)."""
+        if scan is Scan.BAD_CHECK:
+            if protocol_at(buf, pos) == 1:
+                self.checksum_errors += 1
+            else:
+                self.crc_errors += 1
+        elif scan is Scan.MALFORMED:
+            self.stuffing_errors += 1
