@@ -80,6 +80,37 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--mocap-body", type=int, default=1, metavar="ID", help="rigid body id of the torso (default 1)")
 
+    run.add_argument("--dry-run", action="store_true", help="arm and read (and log) only: torque is never enabled")
+    run.add_argument(
+        "--torque-limit",
+        type=float,
+        default=None,
+        metavar="FRACTION",
+        help="cap every servo's torque limit (first motion)",
+    )
+
+    servo = sub.add_parser("servo", help="provision or inspect single servos")
+    servo_sub = servo.add_subparsers(dest="servo_command", required=True)
+    prov = servo_sub.add_parser("provision", help="make the one connected servo the given joint (id, baud, limits)")
+    prov.add_argument("--port", required=True, metavar="PATH")
+    prov.add_argument("--joint", required=True, metavar="NAME", help="joint name from robot.toml")
+    prov.add_argument("--config", type=Path, default=None, metavar="PATH")
+    order = servo_sub.add_parser("order", help="the order to add and provision servos one at a time")
+    order.add_argument("--config", type=Path, default=None, metavar="PATH")
+    info_cmd = servo_sub.add_parser("info", help="dump a servo's control table with names and units")
+    info_cmd.add_argument("--port", required=True, metavar="PATH")
+    info_cmd.add_argument("--id", type=int, default=1, help="servo id (default 1)")
+    info_cmd.add_argument("--baud", type=int, default=1_000_000)
+
+    pose = sub.add_parser("pose", help="move slowly to a named pose and hold it")
+    pose.add_argument("name", choices=("rest", "zero"))
+    pose.add_argument("--backend", default="dynamixel")
+    pose.add_argument("--port", default=None, metavar="PATH")
+    pose.add_argument("--config", type=Path, default=None, metavar="PATH")
+    pose.add_argument("--ramp-s", type=_positive_float, default=3.0, help="time to reach the pose (default 3 s)")
+    pose.add_argument("--hold-s", type=float, default=5.0, help="how long to hold it (default 5 s; Ctrl-C ends it)")
+    pose.add_argument("--torque-limit", type=float, default=None, metavar="FRACTION")
+
     log_cmd = sub.add_parser("log", help="inspect MCAP logs")
     log_sub = log_cmd.add_subparsers(dest="log_command", required=True)
     info = log_sub.add_parser("info", help="duration, topics, rates, drops, gaps, finished or not")
@@ -117,6 +148,23 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="N",
         help="run the emulator at SCHED_FIFO priority N, as servo firmware never waits for a CPU (needs root)",
     )
+    emulate.add_argument(
+        "--factory-new", action="store_true", help="every servo as shipped: id 1, 1 Mbps, 500 us delay"
+    )
+    emulate.add_argument(
+        "--connected",
+        type=int,
+        default=None,
+        metavar="N",
+        help="only the first N servos plugged in; SIGUSR1 plugs the next",
+    )
+    emulate.add_argument(
+        "--start-baud",
+        action="append",
+        default=[],
+        metavar="JOINT=BAUD",
+        help="that joint's servo starts at another baud",
+    )
     emulate.add_argument("--mocap", default=None, metavar="HOST:PORT", help="publish the twin's torso pose as NatNet")
     emulate.add_argument("--mocap-rate", type=float, default=120.0, metavar="HZ", help="mocap frame rate (default 120)")
     emulate.add_argument("--mocap-latency-ms", type=float, default=4.0, help="capture-to-send latency (default 4 ms)")
@@ -146,7 +194,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from salamander_rt.runtime.clock import SimClock
 
     backend_type = backend_class(args.backend)
-    calibration = load_calibration(args.config)
+    calibration = _with_torque_limit(load_calibration(args.config), args.torque_limit)
     spine = make_spine_controller(args.spine, calibration.robot)
     options: dict[str, object] = {}
     if args.backend == "sim":
@@ -178,6 +226,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
         use_realtime_priority(args.realtime_priority, "control loop")  # this thread only: set after the others
     outcome = "error"
     try:
+        if args.dry_run:
+            from salamander_rt.eval.bringup import dry_run
+
+            observers = [recorder.put] if recorder else []
+            ticks = dry_run(backend, calibration.robot, clock, args.duration, observers=observers, mocap=mocap)
+            outcome = "completed"
+            print(
+                f"dry run: {ticks} reads of every servo at {calibration.robot.control_rate_hz:g} Hz; torque never enabled"
+            )
+            return 0
         result = run_walk(
             calibration,
             backend,
@@ -202,6 +260,64 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result.as_dict(), indent=2) + "\n", encoding="utf-8")
+    return 0
+
+
+def _with_torque_limit(calibration: Calibration, fraction: float | None) -> Calibration:
+    """``--torque-limit``: every servo's Torque Limit capped at arming (first motion on a new robot)."""
+    if fraction is None:
+        return calibration
+    from dataclasses import replace
+
+    from salamander_rt.errors import ConfigError
+
+    if not 0.0 < fraction <= 1.0:
+        raise ConfigError(
+            "--torque-limit", str(fraction), "out of range; allowed: greater than 0 up to 1 (fraction of max torque)"
+        )
+    robot = calibration.robot
+    return replace(calibration, robot=replace(robot, dynamixel=replace(robot.dynamixel, torque_limit=fraction)))
+
+
+def _cmd_servo(args: argparse.Namespace) -> int:
+    if args.servo_command == "order":
+        from salamander_rt.config import provisioning_order
+
+        for joint in provisioning_order(load_calibration(args.config).robot):
+            print(joint)
+        return 0
+    if args.servo_command == "provision":
+        from salamander_rt.backends.dxl_provision import provision
+
+        calibration = load_calibration(args.config)
+        print(f"provisioning the one servo on {args.port} as {args.joint} ...", flush=True)
+        changes = provision(args.port, calibration.robot, args.joint)
+        print(f"  {'register':<22}{'before':>8}{'after':>8}")
+        for change in changes:
+            before = "-" if change.before is None else str(change.before)
+            mark = "" if change.before == change.after else "  *"
+            print(f"  {change.field.name:<22}{before:>8}{change.after!s:>8}{mark}")
+        print(f"{args.joint} is ready: id and limits from robot.toml, 1 Mbps")
+        return 0
+    from salamander_rt.backends.dxl_info import control_table_dump
+
+    for line in control_table_dump(args.port, args.id, args.baud):
+        print(line)
+    return 0
+
+
+def _cmd_pose(args: argparse.Namespace) -> int:
+    from salamander_rt.backends.registry import backend_class
+    from salamander_rt.eval.bringup import move_to_pose, pose_target
+    from salamander_rt.eval.walk import make_clock
+
+    calibration = _with_torque_limit(load_calibration(args.config), args.torque_limit)
+    options: dict[str, object] = {"port": args.port} if args.backend == "dynamixel" else {}
+    backend = backend_class(args.backend)(calibration, **options)
+    target = pose_target(calibration.robot, args.name)
+    print(f"moving to the {args.name} pose over {args.ramp_s:g} s, holding {args.hold_s:g} s ...", flush=True)
+    move_to_pose(backend, calibration.robot, make_clock(backend, True), target, args.ramp_s, args.hold_s)
+    print("done; torque off")
     return 0
 
 
@@ -306,6 +422,18 @@ def _mocap_stream(args: argparse.Namespace) -> MocapStreamConfig | None:
     )
 
 
+def _start_bauds(specs: list[str]) -> dict[str, int]:
+    from salamander_rt.errors import ConfigError
+
+    out = {}
+    for spec in specs:
+        joint, _, rate = spec.partition("=")
+        if not rate.isdigit():
+            raise ConfigError("--start-baud", spec, "expected JOINT=BAUD, e.g. spine=57600")
+        out[joint] = int(rate)
+    return out
+
+
 def _cmd_emulate(args: argparse.Namespace) -> int:
     from salamander_rt.sim.emulator.faults import parse_faults
     from salamander_rt.sim.emulator.server import Emulator
@@ -319,6 +447,9 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
         latency_s=args.latency_ms / 1000.0,
         seed=args.seed,
         mocap=_mocap_stream(args),
+        factory_new=args.factory_new,
+        connected=args.connected,
+        start_bauds=_start_bauds(args.start_baud),
     )
     emulator.install_signals()
     if args.realtime_priority:
@@ -358,7 +489,14 @@ def _cmd_log(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"run": _cmd_run, "scan": _cmd_scan, "emulate": _cmd_emulate, "log": _cmd_log}
+COMMANDS = {
+    "run": _cmd_run,
+    "scan": _cmd_scan,
+    "emulate": _cmd_emulate,
+    "log": _cmd_log,
+    "servo": _cmd_servo,
+    "pose": _cmd_pose,
+}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -154,6 +154,17 @@ class Calibration:
     twin: TwinConfig
 
 
+FACTORY_ID = 1
+"""Every new XL-320 and AX-12A answers as id 1."""
+
+
+def provisioning_order(robot: RobotConfig) -> tuple[str, ...]:
+    """Joints in the order to add their servos to the chain one at a time: table order, the joint
+    whose id is the factory id last (until then a new servo and it would share id 1)."""
+    names = [j.name for j in robot.joints if j.servo_id != FACTORY_ID]
+    return (*names, *(j.name for j in robot.joints if j.servo_id == FACTORY_ID))
+
+
 def resolve_calibration_paths(path: Path | str | None) -> tuple[Path, Path]:
     """``--config`` takes the calibration folder or a ``robot.toml`` with its ``twin.toml`` beside it."""
     if path is None:

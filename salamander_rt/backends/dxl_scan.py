@@ -21,19 +21,24 @@ class FoundServo:
     firmware: int | None
     voltage_v: float | None
     temperature_c: float | None
+    answered_twice: bool = False
+    baud: int = 1_000_000
 
 
-def scan_port(port: str, baud: int, max_id: int = 252) -> list[FoundServo]:
-    """Ping ids 0…``max_id`` on Protocol 2.0 then 1.0; read firmware, voltage and temperature."""
+def scan_port(port: str, baud: int, max_id: int = 252, ids: list[int] | None = None) -> list[FoundServo]:
+    """Ping ids 0…``max_id`` (or just ``ids``) on Protocol 2.0 then 1.0; read firmware, voltage and
+    temperature; flag an id that two servos answer."""
     bus = DxlBus("scan", port, baud, latency_timer_ms(port) or DEFAULT_LATENCY_TIMER_MS)
     bus.open()
     found = []
+    window_s = 0.002 + 2 * bus.port.latency_ms / 1000
     try:
         for protocol in (2, 1):
-            for servo_id in range(0, max_id + 1):
+            for servo_id in ids if ids is not None else range(0, max_id + 1):
                 model_number = bus.ping(protocol, servo_id)
                 if model_number is None:
                     continue
+                twice = bus.extra_bytes_after(window_s) > 0
                 table = MODELS_BY_NUMBER.get((protocol, model_number))
                 firmware = bus.read(protocol, servo_id, 2, 1)
                 voltage = temperature = None
@@ -50,6 +55,8 @@ def scan_port(port: str, baud: int, max_id: int = 252) -> list[FoundServo]:
                         firmware.data[0] if firmware else None,
                         voltage,
                         temperature,
+                        twice,
+                        baud,
                     )
                 )
     finally:
@@ -75,6 +82,9 @@ def compare_with_config(found: list[FoundServo], robot: RobotConfig) -> list[str
                 f"wrong model: {joint.name} at id {joint.servo_id} is a {servo.model}, "
                 f"robot.toml says {joint.servo.name}"
             )
+    for servo in found:
+        if servo.answered_twice:
+            notes.append(f"answered twice: id {servo.servo_id} (Protocol {servo.protocol}.0) — two servos share it")
     for key, servo in sorted(by_key.items()):
         if key not in expected:
             notes.append(

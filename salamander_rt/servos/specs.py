@@ -89,3 +89,18 @@ PROTOCOL1_FORBIDDEN_ID = 253
 
 MAX_TORQUE_UNITS = 1023
 """Max Torque / Torque Limit registers: 1023 = 100 % of the stall torque."""
+
+
+@dataclass(frozen=True)
+class OperatingLimits:
+    """Limits written to a servo at provisioning: its datasheet operating range."""
+
+    temperature_limit_c: int
+    min_voltage_v: float
+    max_voltage_v: float
+
+
+OPERATING_LIMITS = {
+    "XL-320": OperatingLimits(65, 6.0, 8.4),  # e-Manual: 6–8.4 V operating, 65 °C limit (default)
+    "AX-12A": OperatingLimits(70, 9.0, 12.6),  # e-Manual: 9–12 V (recommended 11.1 V), 70 °C limit (default)
+}

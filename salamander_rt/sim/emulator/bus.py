@@ -57,6 +57,7 @@ class EmulatedBus:
         after_write: Callable[[EmulatedServo], None] | None = None,
     ) -> None:
         self.servos = servos
+        self.line_baud = float(baud)
         self.byte_time_s = 10.0 / baud
         self.latency_s = latency_s
         self.faults = faults or FaultPlan()
@@ -153,8 +154,12 @@ class EmulatedBus:
         return bytes(damaged)
 
     # -- dispatch ----------------------------------------------------------------------------------
+    def hears(self, servo: EmulatedServo) -> bool:
+        """Plugged in and listening at the line's speed (a UART tolerates about 3 %)."""
+        return servo.connected and abs(servo.baud_hz - self.line_baud) <= 0.03 * self.line_baud
+
     def targets(self, protocol: int, servo_id: int) -> list[EmulatedServo]:
-        return [s for s in self.servos if s.protocol == protocol and s.servo_id == servo_id]
+        return [s for s in self.servos if s.protocol == protocol and s.servo_id == servo_id and self.hears(s)]
 
     def _handle(self, packet: p1.Packet | p2.Packet) -> list[tuple[EmulatedServo, bytes]]:
         protocol = 1 if isinstance(packet, p1.Packet) else 2
@@ -190,4 +195,9 @@ class EmulatedBus:
         return error, data
 
     def servos_of(self, protocol: int) -> list[EmulatedServo]:
-        return [s for s in self.servos if s.protocol == protocol]
+        return [s for s in self.servos if s.protocol == protocol and self.hears(s)]
+
+    def set_line_baud(self, baud: float) -> None:
+        """The speed the host's port is set to (read from the pty's termios by the server)."""
+        self.line_baud = baud
+        self.byte_time_s = 10.0 / baud

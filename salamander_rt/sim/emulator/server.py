@@ -15,6 +15,7 @@ import logging
 import os
 import select
 import signal
+import termios
 import time
 import tty
 from collections.abc import Callable
@@ -22,16 +23,41 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from types import FrameType
 
-from salamander_rt.config import Calibration
+from salamander_rt.config import Calibration, provisioning_order
 from salamander_rt.errors import ConfigError
-from salamander_rt.servos.tables import TABLES
+from salamander_rt.servos.tables import TABLES, Field
 from salamander_rt.sim.emulator.bus import EmulatedBus
 from salamander_rt.sim.emulator.faults import FaultPlan
 from salamander_rt.sim.emulator.links import PhysicsLink, StaticLink
 from salamander_rt.sim.emulator.mocap_stream import MocapStream, MocapStreamConfig
-from salamander_rt.sim.emulator.servo import EmulatedServo
+from salamander_rt.sim.emulator.servo import XL320_BAUDS, EmulatedServo
 
 log = logging.getLogger(__name__)
+
+_BAUD_CONSTANTS = {
+    getattr(termios, f"B{rate}"): rate
+    for rate in (9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000, 921600, 1000000, 2000000, 3000000)
+    if hasattr(termios, f"B{rate}")
+}
+
+
+def line_baud(slave_fd: int, default: float) -> float:
+    """The speed the host set on the pty (what a real adapter would put on the wire)."""
+    try:
+        return float(_BAUD_CONSTANTS.get(termios.tcgetattr(slave_fd)[4], default))
+    except termios.error:
+        return default
+
+
+def baud_register(servo: EmulatedServo, rate: int) -> int:
+    """The Baud Rate register value for ``rate`` on this servo's model."""
+    if servo.protocol == 2:
+        reverse = {v: k for k, v in XL320_BAUDS.items()}
+        if rate not in reverse:
+            raise ConfigError("--start-baud", str(rate), f"an XL-320 runs at {', '.join(map(str, reverse))}")
+        return reverse[rate]
+    return round(2_000_000 / rate) - 1
+
 
 IDLE_WAKE_S = 0.001
 """Longest sleep between wake-ups (physics is stepped at least this often)."""
@@ -59,6 +85,9 @@ class Emulator:
         latency_s: float = 0.001,
         seed: int = 0,
         mocap: MocapStreamConfig | None = None,
+        factory_new: bool = False,
+        connected: int | None = None,
+        start_bauds: dict[str, int] | None = None,
     ) -> None:
         robot = calibration.robot
         unknown = sorted(set(links) - {b.name for b in robot.buses})
@@ -75,7 +104,9 @@ class Emulator:
         for joint in robot.joints:
             if joint.bus not in links or joint.servo_id in self.faults.missing:
                 continue
-            servo = EmulatedServo(TABLES[joint.servo.name], joint.servo_id)
+            servo = EmulatedServo(TABLES[joint.servo.name], 1 if factory_new else joint.servo_id)
+            if joint.name in (start_bauds or {}):
+                servo.set(Field.BAUD_RATE, baud_register(servo, (start_bauds or {})[joint.name]))
             supply = calibration.twin.servos[joint.servo.name].supply_v
             servo.voltage_v = supply
             servos.append((joint.name, servo))
@@ -85,6 +116,13 @@ class Emulator:
                 twin_servo.voltage_v = supply
                 by_bus[joint.bus].append(twin_servo)
         self.servos = servos
+        unknown_joints = sorted(set(start_bauds or {}) - {name for name, _ in servos})
+        if unknown_joints:
+            raise ConfigError("--start-baud", unknown_joints[0], "no such joint in robot.toml")
+        order = provisioning_order(robot)
+        self.servos.sort(key=lambda item: order.index(item[0]))  # the chain is built in this order
+        for index, (_, servo) in enumerate(self.servos):
+            servo.connected = connected is None or index < connected
         self.link: PhysicsLink | StaticLink = (
             PhysicsLink(calibration, servos, self.start_s) if physics else StaticLink(servos)
         )
@@ -129,6 +167,15 @@ class Emulator:
             tmp.replace(port.link)  # atomic: the link appears only when it works
             log.info("bus %s: %s -> %s", port.bus_name, port.link, target)
 
+    def connect_next(self) -> str | None:
+        """Plug in the next servo (``provisioning_order``); returns its joint, or ``None`` if all are in."""
+        for joint, servo in self.servos:
+            if not servo.connected:
+                servo.connected = True
+                log.info("connected the servo of %s", joint)
+                return joint
+        return None
+
     def stop(self, *_: object) -> None:
         self._stop = True
 
@@ -155,6 +202,7 @@ class Emulator:
 
         signal.signal(signal.SIGTERM, handler)
         signal.signal(signal.SIGINT, handler)
+        signal.signal(signal.SIGUSR1, lambda signum, frame: self.connect_next())
 
     def close(self) -> None:
         for port in self.ports:
@@ -201,6 +249,7 @@ class Emulator:
                 except (BlockingIOError, OSError):
                     data = b""
                 if data:
+                    port.bus.set_line_baud(line_baud(port.slave, port.bus.line_baud))
                     port.bus.receive(data, now)
                     log.debug("rx %d bytes at %.6f, next reply due %s", len(data), now, port.bus.next_due_s())
         self._fire_events(now)
@@ -257,6 +306,9 @@ class Emulator:
                     "id": servo.servo_id,
                     "model": servo.table.model,
                     "torque_enabled": servo.torque_enabled,
+                    "connected": servo.connected,
+                    "baud_hz": servo.baud_hz,
+                    "max_torque": servo.get(Field.MAX_TORQUE),
                     **asdict(servo.journal),
                 }
                 for joint, servo in self.servos

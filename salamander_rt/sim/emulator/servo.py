@@ -34,6 +34,9 @@ P1Error = p1.ErrorBit
 P2Error = p2.ErrorCode
 P2_ALERT = p2.ALERT_BIT
 
+XL320_BAUDS = {0: 9600, 1: 57600, 2: 115200, 3: 1_000_000}
+"""XL-320 Baud Rate register → bit/s (the AX-12A's is 2 000 000 / (value + 1))."""
+
 
 class Alarm(enum.IntFlag):
     """Hardware alarms, in the bit layout of the Shutdown register (XL-320)."""
@@ -61,6 +64,8 @@ class ServoJournal:
     goal_writes: int = 0
     eeprom_writes: list[str] = field(default_factory=list)
     alarms: list[str] = field(default_factory=list)
+    writes: list[str] = field(default_factory=list)
+    """Every register write but goal positions, in order, as ``NAME=value``."""
 
 
 class EmulatedServo:
@@ -76,6 +81,8 @@ class EmulatedServo:
         self.voltage_v = 7.4 if table.protocol == 2 else 12.0
         self.temperature_c = 30.0
         self._registered: tuple[int, bytes] | None = None
+        self.connected = True
+        """False while the servo is not plugged into the bus (the emulator's one-at-a-time mode)."""
         self.factory_reset(keep_id=False)
         self.set(Field.ID, servo_id)
 
@@ -91,6 +98,14 @@ class EmulatedServo:
     @property
     def servo_id(self) -> int:
         return self.get(Field.ID)
+
+    @property
+    def baud_hz(self) -> float:
+        """The line speed the servo listens at, from its Baud Rate register."""
+        value = self.get(Field.BAUD_RATE)
+        if self.protocol == 2:
+            return float(XL320_BAUDS.get(value, 0))
+        return 2_000_000 / (value + 1)
 
     @property
     def torque_enabled(self) -> bool:
@@ -232,6 +247,8 @@ class EmulatedServo:
 
     def _on_written(self, name: Field, torque_was_on: bool) -> None:
         reg = self.table[name]
+        if name is not Field.GOAL_POSITION:
+            self.journal.writes.append(f"{name.name}={self.get(name)}")
         if reg.area is Area.EEPROM:
             self.journal.eeprom_writes.append(name.name)
         if name is Field.TORQUE_ENABLE:
