@@ -233,7 +233,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
             ticks = dry_run(backend, calibration.robot, clock, args.duration, observers=observers, mocap=mocap)
             outcome = "completed"
             print(
-                f"dry run: {ticks} reads of every servo at {calibration.robot.control_rate_hz:g} Hz; torque never enabled"
+                f"dry run: {ticks} reads of every servo at {calibration.robot.control_rate_hz:g} Hz; "
+                "torque never enabled"
             )
             return 0
         result = run_walk(

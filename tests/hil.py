@@ -27,7 +27,8 @@ class EmulatorProcess:
 
     def __enter__(self) -> EmulatorProcess:
         cmd = [CLI, "emulate", "--link", str(self.link), "--journal", str(self.journal_path), *self.args]
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        self._stderr = (self.link.parent / "emulator.log").open("w")
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self._stderr, text=True)
         assert self.proc.stdout is not None
         deadline = time.monotonic() + READY_TIMEOUT_S
         while time.monotonic() < deadline:  # wait for the "ready" line, not for a fixed time
@@ -41,7 +42,18 @@ class EmulatorProcess:
             if not line:
                 break
         self.proc.kill()
-        raise RuntimeError(f"emulator did not become ready: {self.proc.stderr.read() if self.proc.stderr else ''}")
+        raise RuntimeError(f"emulator did not become ready: {self.log()}")
+
+    def log(self) -> str:
+        return (self.link.parent / "emulator.log").read_text()
+
+    def plug_next(self) -> str:
+        """Plug in the next servo (SIGUSR1) and wait until the emulator says which one it was."""
+        assert self.proc is not None and self.proc.stdout is not None
+        self.proc.send_signal(signal.SIGUSR1)
+        line = self.proc.stdout.readline()
+        assert line.startswith("connected: "), line
+        return line.removeprefix("connected: ").strip()
 
     def stop(self) -> dict[str, Any]:
         """SIGTERM, wait, and return the journal."""
@@ -49,7 +61,7 @@ class EmulatorProcess:
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGTERM)
             self.proc.wait(timeout=20)
-        assert self.proc.returncode == 0, self.proc.stderr.read() if self.proc.stderr else ""
+        assert self.proc.returncode == 0, self.log()
         assert not self.link.exists(), "the emulator must remove its link at exit"
         journal: dict[str, Any] = json.loads(self.journal_path.read_text())
         return journal

@@ -6,6 +6,7 @@ pty and the emulator process with the twin behind it.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,8 +28,35 @@ class Subject:
     torque_off_everywhere: Callable[[], bool]
 
 
-@pytest.fixture(params=["sim", "dynamixel-on-emulator"])
+REAL_PORT = os.environ.get("SALAMANDER_RT_HIL_PORT")
+"""A real U2D2 with the robot on it: the same contract runs against it (it moves LF_protraction by 0.3 rad)."""
+
+
+def _torque_off_on_the_real_bus(calibration) -> bool:  # type: ignore[no-untyped-def]
+    from salamander_rt.backends.dxl_arming import make_links, read_value
+    from salamander_rt.backends.dxl_bus import DxlBus
+    from salamander_rt.servos.tables import Field
+
+    assert REAL_PORT is not None
+    bus = DxlBus("check", REAL_PORT, calibration.robot.buses[0].baud, 1.0)
+    bus.open()
+    try:
+        return all(
+            read_value(link, Field.TORQUE_ENABLE) == 0
+            for link in make_links(calibration.robot.joints, {b.name: bus for b in calibration.robot.buses})
+        )
+    finally:
+        bus.close()
+
+
+@pytest.fixture(params=["sim", "dynamixel-on-emulator", "dynamixel-on-real-port"])
 def subject(request: pytest.FixtureRequest, calibration, tmp_path: Path) -> Iterator[Subject]:  # type: ignore[no-untyped-def]
+    if request.param == "dynamixel-on-real-port":
+        if REAL_PORT is None:
+            pytest.skip("no real bus: set SALAMANDER_RT_HIL_PORT=/dev/u2d2 to run the contract on the robot")
+        backend = create_backend("dynamixel", calibration, port=REAL_PORT)
+        yield Subject(backend, lambda: _torque_off_on_the_real_bus(calibration))
+        return
     if request.param == "sim":
         backend = create_backend("sim", calibration)
         yield Subject(backend, lambda: not backend.twin.torque_enabled)  # type: ignore[attr-defined]

@@ -59,6 +59,7 @@ def control_table_dump(port: str, servo_id: int, baud: int) -> list[str]:
     for name, reg in sorted(table.registers.items(), key=lambda item: item[1].address):
         value = int.from_bytes(reply.data[reg.address : reg.address + reg.size], "little")
         lines.append(
-            f"  {reg.address:>4}  {name.name:<24}{reg.area.value:<7}{reg.access.value:<7}{value:>7}  {_describe(name, value)}"
+            f"  {reg.address:>4}  {name.name:<24}{reg.area.value:<7}{reg.access.value:<7}{value:>7}  "
+            + _describe(name, value)
         )
     return lines

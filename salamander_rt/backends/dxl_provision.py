@@ -45,7 +45,7 @@ def find_single_servo(port: str, ids: list[int], bauds: tuple[int, ...] = SEARCH
     """The one servo on the bus (pinging ``ids`` at each baud); refuses zero, two, or a shared id."""
     found: list[FoundServo] = []
     for baud in bauds:
-        found += scan_port(port, baud, ids=ids)
+        found += scan_port(port, baud, ids=ids, attempts=3)  # a few ids only: a lost reply must not hide it
     if not found:
         raise BackendError(
             f"no servo answered on {port} at ids {ids} on either protocol at {', '.join(map(str, bauds))} baud — "

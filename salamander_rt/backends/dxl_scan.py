@@ -25,7 +25,9 @@ class FoundServo:
     baud: int = 1_000_000
 
 
-def scan_port(port: str, baud: int, max_id: int = 252, ids: list[int] | None = None) -> list[FoundServo]:
+def scan_port(
+    port: str, baud: int, max_id: int = 252, ids: list[int] | None = None, attempts: int = 1
+) -> list[FoundServo]:
     """Ping ids 0…``max_id`` (or just ``ids``) on Protocol 2.0 then 1.0; read firmware, voltage and
     temperature; flag an id that two servos answer."""
     bus = DxlBus("scan", port, baud, latency_timer_ms(port) or DEFAULT_LATENCY_TIMER_MS)
@@ -35,7 +37,13 @@ def scan_port(port: str, baud: int, max_id: int = 252, ids: list[int] | None = N
     try:
         for protocol in (2, 1):
             for servo_id in ids if ids is not None else range(0, max_id + 1):
-                model_number = bus.ping(protocol, servo_id)
+                model_number = None
+                for _ in range(attempts):
+                    model_number = bus.ping(protocol, servo_id)
+                    if model_number is not None:
+                        break
+                    if attempts > 1:
+                        bus.extra_bytes_after(window_s)  # a late reply must not pass for a second servo
                 if model_number is None:
                     continue
                 twice = bus.extra_bytes_after(window_s) > 0

@@ -176,6 +176,10 @@ class Emulator:
                 return joint
         return None
 
+    def _plug_next(self) -> None:
+        joint = self.connect_next()
+        print(f"connected: {joint or 'nothing left to connect'}", flush=True)  # the event tests wait for
+
     def stop(self, *_: object) -> None:
         self._stop = True
 
@@ -202,7 +206,7 @@ class Emulator:
 
         signal.signal(signal.SIGTERM, handler)
         signal.signal(signal.SIGINT, handler)
-        signal.signal(signal.SIGUSR1, lambda signum, frame: self.connect_next())
+        signal.signal(signal.SIGUSR1, lambda signum, frame: self._plug_next())
 
     def close(self) -> None:
         for port in self.ports:
