@@ -148,3 +148,13 @@ def test_the_bring_up_guide_end_to_end(tmp_path: Path) -> None:
     for s in journal["servos"]:
         assert s["torque_ever_enabled"] and not s["torque_enabled"]
         assert "TORQUE_LIMIT=307" in s["writes"]
+
+
+def test_servo_info_dumps_the_whole_table_with_units(tmp_path: Path) -> None:
+    with EmulatorProcess(tmp_path, "--static") as emulator:
+        done = run_cli("servo", "info", "--port", str(emulator.link), "--id", "10")
+        emulator.stop()
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith("AX-12A (Protocol 1.0) at id 10")
+    assert "MODEL_NUMBER" in done.stdout and "PRESENT_LOAD" in done.stdout and "x 0.1 % (estimate)" in done.stdout
+    assert len(done.stdout.splitlines()) == 2 + 32  # every register of the AX-12A table
