@@ -85,13 +85,7 @@ def check_presence(links: list[ServoLink]) -> list[str]:
     """Ping every servo on its protocol: it must answer once, with the configured model."""
     problems = []
     for link in links:
-        window_s = 0.002 + 2 * link.bus.port.latency_ms / 1000
-        model = None
-        for _ in range(ARMING_ATTEMPTS):
-            model = link.bus.ping(link.protocol, link.servo_id)
-            if model is not None:
-                break
-            link.bus.extra_bytes_after(window_s)  # a late reply must not pass for a second servo
+        model, extra = link.bus.identify(link.protocol, link.servo_id, ARMING_ATTEMPTS)
         if model is None:
             problems.append(
                 f"{link.label()} did not answer a Protocol {link.protocol}.0 ping at {link.bus.baud} baud — "
@@ -103,7 +97,6 @@ def check_presence(links: list[ServoLink]) -> list[str]:
                 f"{link.label()}: model number {model} answered, expected {link.table.model_number} "
                 f"({link.table.model}) — wrong servo at this id, or robot.toml lists the wrong model"
             )
-        extra = link.bus.extra_bytes_after(window_s)
         if extra:
             problems.append(
                 f"{link.label()}: answered twice ({extra} extra bytes) — two servos share id {link.servo_id}; "

@@ -81,8 +81,25 @@ class DxlBus:
         self.transactions += 1
         return int(model) if result == COMM_SUCCESS else None
 
+    @property
+    def late_reply_window_s(self) -> float:
+        """How long a reply can still be on its way after a transaction ended (latency timer twice, + 2 ms)."""
+        return 0.002 + 2 * self.port.latency_ms / 1000
+
+    def identify(self, protocol: int, servo_id: int, attempts: int = 1) -> tuple[int | None, int]:
+        """Ping up to ``attempts`` times; returns (model number or ``None``, bytes that came after the
+        reply). Between attempts late replies are flushed, so a retry never reads as a second servo;
+        extra bytes after a good reply mean two servos answered the same id."""
+        for _ in range(attempts):
+            model = self.ping(protocol, servo_id)
+            if model is not None:
+                return model, self.extra_bytes_after(self.late_reply_window_s)
+            if attempts > 1:
+                self.extra_bytes_after(self.late_reply_window_s)
+        return None, 0
+
     def extra_bytes_after(self, wait_s: float) -> int:
-        """Bytes that arrive within ``wait_s`` after a transaction: a second servo answering the same id."""
+        """Bytes that arrive within ``wait_s`` (then flushed): a late or a second reply."""
         time.sleep(wait_s)
         try:
             waiting = int(self.port.getBytesAvailable())

@@ -33,20 +33,13 @@ def scan_port(
     bus = DxlBus("scan", port, baud, latency_timer_ms(port) or DEFAULT_LATENCY_TIMER_MS)
     bus.open()
     found = []
-    window_s = 0.002 + 2 * bus.port.latency_ms / 1000
     try:
         for protocol in (2, 1):
             for servo_id in ids if ids is not None else range(0, max_id + 1):
-                model_number = None
-                for _ in range(attempts):
-                    model_number = bus.ping(protocol, servo_id)
-                    if model_number is not None:
-                        break
-                    if attempts > 1:
-                        bus.extra_bytes_after(window_s)  # a late reply must not pass for a second servo
+                model_number, extra = bus.identify(protocol, servo_id, attempts)
                 if model_number is None:
                     continue
-                twice = bus.extra_bytes_after(window_s) > 0
+                twice = extra > 0
                 table = MODELS_BY_NUMBER.get((protocol, model_number))
                 firmware = bus.read(protocol, servo_id, 2, 1)
                 voltage = temperature = None
