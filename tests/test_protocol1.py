@@ -12,6 +12,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from salamander_rt.sim.emulator import protocol1 as p1
+from tests.codec_helpers import occurs_overlapping, parse_chunks
 
 # Bytes that matter to framing, so random params often contain headers and near-headers.
 _TRICKY = st.sampled_from([0xFF, 0xFF, 0xFD, 0x00, 0x02, 0xFE])
@@ -23,21 +24,7 @@ PACKETS = st.builds(p1.Packet, IDS, CODES, PARAMS)
 
 def parse_all(chunks: list[bytes]) -> tuple[list[p1.Packet], p1.Parser]:
     parser = p1.Parser()
-    out: list[p1.Packet] = []
-    for chunk in chunks:
-        out += parser.feed(chunk)
-        assert parser.pending < p1.MAX_PACKET_LEN
-    return out + parser.flush(), parser
-
-
-def occurs_overlapping(stream: bytes, encoded: bytes, start: int, end: int) -> bool:
-    """Whether ``encoded`` occurs in ``stream`` somewhere overlapping ``stream[start:end]``."""
-    at = stream.find(encoded)
-    while at >= 0:
-        if at < end and at + len(encoded) > start:
-            return True
-        at = stream.find(encoded, at + 1)
-    return False
+    return parse_chunks(parser, chunks, p1.MAX_PACKET_LEN), parser
 
 
 # -- e-Manual examples ---------------------------------------------------------------------------

@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 
 from salamander_rt.sim.emulator import protocol2 as p2
 from salamander_rt.sim.emulator.protocol1 import Scan
+from tests.codec_helpers import occurs_overlapping, parse_chunks
 
 _TRICKY = st.sampled_from([0xFF, 0xFF, 0xFF, 0xFD, 0xFD, 0x00, 0x55])
 BODIES = st.one_of(st.binary(max_size=40), st.lists(_TRICKY, max_size=30).map(bytes))
@@ -33,20 +34,7 @@ def crc16_bitwise(data: bytes) -> int:
 
 def parse_all(chunks: list[bytes]) -> tuple[list[p2.Packet], p2.Parser]:
     parser = p2.Parser()
-    out: list[p2.Packet] = []
-    for chunk in chunks:
-        out += parser.feed(chunk)
-        assert parser.pending < p2.MAX_PACKET_LEN
-    return out + parser.flush(), parser
-
-
-def occurs_overlapping(stream: bytes, encoded: bytes, start: int, end: int) -> bool:
-    at = stream.find(encoded)
-    while at >= 0:
-        if at < end and at + len(encoded) > start:
-            return True
-        at = stream.find(encoded, at + 1)
-    return False
+    return parse_chunks(parser, chunks, p2.MAX_PACKET_LEN), parser
 
 
 # -- CRC and stuffing ----------------------------------------------------------------------------

@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 from salamander_rt.sim.emulator import protocol1 as p1
 from salamander_rt.sim.emulator import protocol2 as p2
 from salamander_rt.sim.emulator.wire import AnyPacket, MixedParser, protocol_at
+from tests.codec_helpers import occurs_overlapping, parse_chunks
 
 _TRICKY = st.sampled_from([0xFF, 0xFF, 0xFD, 0x00, 0x02, 0x55])
 PARAMS = st.one_of(st.binary(max_size=30), st.lists(_TRICKY, max_size=24).map(bytes))
@@ -29,20 +30,7 @@ def encode(protocol: int, packet: AnyPacket) -> bytes:
 
 def parse_all(chunks: list[bytes]) -> tuple[list[tuple[int, AnyPacket]], MixedParser]:
     parser = MixedParser()
-    out: list[tuple[int, AnyPacket]] = []
-    for chunk in chunks:
-        out += parser.feed(chunk)
-        assert parser.pending < p2.MAX_PACKET_LEN
-    return out + parser.flush(), parser
-
-
-def occurs_overlapping(stream: bytes, encoded: bytes, start: int, end: int) -> bool:
-    at = stream.find(encoded)
-    while at >= 0:
-        if at < end and at + len(encoded) > start:
-            return True
-        at = stream.find(encoded, at + 1)
-    return False
+    return parse_chunks(parser, chunks, p2.MAX_PACKET_LEN), parser
 
 
 def test_classification() -> None:
