@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -11,6 +10,7 @@ from numpy.typing import NDArray
 from salamander_rt.backends.base import Backend
 from salamander_rt.backends.frames import JointCommand
 from salamander_rt.config import RobotConfig
+from salamander_rt.control.ramp import smooth_step
 from salamander_rt.control.safety import Safety
 from salamander_rt.mocap.base import MocapSource
 from salamander_rt.record.tick import TickRecord
@@ -75,7 +75,7 @@ def move_to_pose(
             while slot < total:
                 lateness = clock.wait_until(timer.deadline(slot))
                 backend.read()
-                alpha = 0.5 - 0.5 * math.cos(math.pi * min(1.0, (slot + 1) / ramp))
+                alpha = smooth_step((slot + 1) / ramp)
                 backend.write(safety.apply(start + alpha * (target - start)))
                 slot = timer.finish_tick(slot, lateness, 0.0, clock.now())
         except KeyboardInterrupt:

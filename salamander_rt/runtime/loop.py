@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import gc
 import logging
-import math
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -33,6 +32,7 @@ from salamander_rt.backends.base import Backend
 from salamander_rt.backends.frames import JointCommand, SensorFrame
 from salamander_rt.config import GaitConfig, RobotConfig
 from salamander_rt.control.gait import LEG_JOINT_ORDER, GaitParams, leg_targets
+from salamander_rt.control.ramp import smooth_step
 from salamander_rt.control.safety import Safety
 from salamander_rt.control.spine import SpineController, SpineInput
 from salamander_rt.errors import SalamanderError
@@ -138,7 +138,7 @@ class ControlLoop:
         """From wherever the joints are to the rest pose, a cosine ramp over ``settle_s``."""
         start = np.clip(measured_rad, self.safety.min_rad, self.safety.max_rad)
         for index, count in self._due(self.schedule.settle_s):
-            self._step("settle", weight=0.5 + 0.5 * math.cos(math.pi * min(1.0, 2.0 * (index + 1) / count)), hold=start)
+            self._step("settle", weight=1.0 - smooth_step(2.0 * (index + 1) / count), hold=start)
 
     def _walk(self, duration_s: float) -> None:
         ramp_s = self.schedule.ramp_in_s
@@ -150,7 +150,7 @@ class ControlLoop:
     def _ramp_to_rest(self) -> None:
         start = self._last_command.position_rad.copy()
         for index, count in self._due(self.schedule.stop_ramp_s):
-            self._step("stop", weight=0.5 + 0.5 * math.cos(math.pi * (index + 1) / count), hold=start)
+            self._step("stop", weight=1.0 - smooth_step((index + 1) / count), hold=start)
 
     def _on_error(self, exc: BaseException) -> None:
         """The one error path: log, try to bring the robot to rest, leave torque off to the caller.
