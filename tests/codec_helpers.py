@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from types import SimpleNamespace
 from typing import Any, Protocol
 
 
@@ -31,3 +33,16 @@ def occurs_overlapping(stream: bytes, encoded: bytes, start: int, end: int) -> b
             return True
         at = stream.find(encoded, at + 1)
     return False
+
+
+def sdk_wire(send: Callable[[Any], object]) -> bytes:
+    """The bytes an SDK Tx call writes to a stand-in port that has just what the Tx path uses."""
+    written: list[bytes] = []
+
+    def write_port(packet: list[int]) -> int:
+        written.append(bytes(packet))
+        return len(packet)
+
+    port = SimpleNamespace(is_using=False, clearPort=lambda: None, setPacketTimeout=lambda _: 0, writePort=write_port)
+    send(port)
+    return written[-1]

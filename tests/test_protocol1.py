@@ -3,16 +3,13 @@
 from __future__ import annotations
 
 import random
-from collections.abc import Callable
-from types import SimpleNamespace
-from typing import Any
 
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
 from salamander_rt.sim.emulator import protocol1 as p1
-from tests.codec_helpers import occurs_overlapping, parse_chunks
+from tests.codec_helpers import occurs_overlapping, parse_chunks, sdk_wire
 
 # Bytes that matter to framing, so random params often contain headers and near-headers.
 _TRICKY = st.sampled_from([0xFF, 0xFF, 0xFD, 0x00, 0x02, 0xFE])
@@ -192,19 +189,6 @@ def test_buffer_stays_bounded_on_garbage() -> None:
         assert parser.pending < p1.MAX_PACKET_LEN
     parser.feed(b"\xff" * 10_000)
     assert parser.pending == 2  # the last FF FF may start a frame
-
-
-def sdk_wire(send: Callable[[Any], object]) -> bytes:
-    """The bytes an SDK Tx call writes to a stand-in port that has just what the Tx path uses."""
-    written: list[bytes] = []
-
-    def write_port(packet: list[int]) -> int:
-        written.append(bytes(packet))
-        return len(packet)
-
-    port = SimpleNamespace(is_using=False, clearPort=lambda: None, setPacketTimeout=lambda _: 0, writePort=write_port)
-    send(port)
-    return written[-1]
 
 
 def test_cross_check_with_sdk_protocol1_handler() -> None:

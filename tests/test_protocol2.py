@@ -3,9 +3,6 @@
 from __future__ import annotations
 
 import random
-from collections.abc import Callable
-from types import SimpleNamespace
-from typing import Any
 
 import pytest
 from hypothesis import given
@@ -13,7 +10,7 @@ from hypothesis import strategies as st
 
 from salamander_rt.sim.emulator import protocol2 as p2
 from salamander_rt.sim.emulator.protocol1 import Scan
-from tests.codec_helpers import occurs_overlapping, parse_chunks
+from tests.codec_helpers import occurs_overlapping, parse_chunks, sdk_wire
 
 _TRICKY = st.sampled_from([0xFF, 0xFF, 0xFF, 0xFD, 0xFD, 0x00, 0x55])
 BODIES = st.one_of(st.binary(max_size=40), st.lists(_TRICKY, max_size=30).map(bytes))
@@ -308,19 +305,6 @@ def test_buffer_stays_bounded_on_garbage() -> None:
 
 
 # -- cross-check with dynamixel_sdk ----------------------------------------------------------------
-
-
-def sdk_wire(send: Callable[[Any], object]) -> bytes:
-    """The bytes an SDK Tx call writes to a stand-in port that has just what the Tx path uses."""
-    written: list[bytes] = []
-
-    def write_port(packet: list[int]) -> int:
-        written.append(bytes(packet))
-        return len(packet)
-
-    port = SimpleNamespace(is_using=False, clearPort=lambda: None, setPacketTimeout=lambda _: 0, writePort=write_port)
-    send(port)
-    return written[-1]
 
 
 def test_cross_check_with_sdk_protocol2_handler() -> None:

@@ -9,6 +9,8 @@ from hypothesis import strategies as st
 
 from salamander_rt.servos.specs import RAD_PER_TICK, SPEED_RAD_S_PER_UNIT
 from salamander_rt.servos.units import (
+    baud_from_register,
+    baud_to_register,
     decode_signed_10bit,
     encode_signed_10bit,
     load_estimate_to_raw,
@@ -72,3 +74,11 @@ def test_voltage_and_temperature() -> None:
     assert voltage_raw_to_v(74) == pytest.approx(7.4)
     assert voltage_v_to_raw(11.1) == 111
     assert temperature_raw_to_c(45) == 45.0
+
+
+def test_baud_registers_of_both_models() -> None:
+    assert baud_to_register("XL-320", 1_000_000) == 3 and baud_from_register("XL-320", 3) == 1_000_000
+    assert baud_to_register("AX-12A", 1_000_000) == 1 and baud_from_register("AX-12A", 1) == 1_000_000
+    assert baud_from_register("AX-12A", baud_to_register("AX-12A", 57600)) == pytest.approx(57600, rel=0.01)
+    with pytest.raises(ValueError, match="XL-320 runs at"):
+        baud_to_register("XL-320", 500_000)

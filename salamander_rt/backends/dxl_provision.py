@@ -19,19 +19,13 @@ from salamander_rt.config import DynamixelConfig, JointConfig, RobotConfig
 from salamander_rt.errors import BackendError, ConfigError
 from salamander_rt.servos.specs import OPERATING_LIMITS
 from salamander_rt.servos.tables import TABLES, Field
-from salamander_rt.servos.units import rad_to_ticks
+from salamander_rt.servos.units import baud_to_register, rad_to_ticks
 
 PACKET_OVERHEAD_BYTES = 12
 """Header, id, length, instruction, address and checksum/CRC around a write's data (Protocol 2.0)."""
 
 SEARCH_BAUDS = (1_000_000, 57_600, 115_200, 9_600, 500_000)
 """Bauds tried, most likely first (new servos ship at 1 Mbps)."""
-
-XL320_BAUD_REGISTER = {9600: 0, 57600: 1, 115200: 2, 1_000_000: 3}
-
-
-def baud_register(model: str, baud: int) -> int:
-    return XL320_BAUD_REGISTER[baud] if model == "XL-320" else round(2_000_000 / baud) - 1
 
 
 @dataclass(frozen=True)
@@ -74,7 +68,7 @@ def _targets(joint: JointConfig, config: DynamixelConfig) -> dict[Field, int]:
         Field.MIN_VOLTAGE_LIMIT: round(limits.min_voltage_v * 10),
         Field.MAX_VOLTAGE_LIMIT: round(limits.max_voltage_v * 10),
         Field.ID: joint.servo_id,
-        Field.BAUD_RATE: baud_register(joint.servo.name, 1_000_000),
+        Field.BAUD_RATE: baud_to_register(joint.servo.name, 1_000_000),
     }
 
 

@@ -87,3 +87,24 @@ def voltage_v_to_raw(voltage_v: float) -> int:
 def temperature_raw_to_c(raw: int) -> float:
     """Present temperature register (1 °C units) → °C."""
     return float(raw)
+
+
+XL320_BAUD_RATES = {0: 9600, 1: 57600, 2: 115200, 3: 1_000_000}
+"""XL-320 Baud Rate register → bit/s. The AX-12A's is 2 000 000 / (value + 1)."""
+
+
+def baud_from_register(model: str, value: int) -> float:
+    """The line speed (bit/s) a servo's Baud Rate register selects (0 for an undefined XL-320 value)."""
+    if model == "XL-320":
+        return float(XL320_BAUD_RATES.get(value, 0))
+    return 2_000_000 / (value + 1)
+
+
+def baud_to_register(model: str, baud: int) -> int:
+    """The Baud Rate register value for ``baud``; raises ``ValueError`` for a rate the XL-320 lacks."""
+    if model == "XL-320":
+        for value, rate in XL320_BAUD_RATES.items():
+            if rate == baud:
+                return value
+        raise ValueError(f"an XL-320 runs at {', '.join(map(str, XL320_BAUD_RATES.values()))} baud, not {baud}")
+    return round(2_000_000 / baud) - 1

@@ -26,11 +26,12 @@ from types import FrameType
 from salamander_rt.config import Calibration, provisioning_order
 from salamander_rt.errors import ConfigError
 from salamander_rt.servos.tables import TABLES, Field
+from salamander_rt.servos.units import baud_to_register
 from salamander_rt.sim.emulator.bus import EmulatedBus
 from salamander_rt.sim.emulator.faults import FaultPlan
 from salamander_rt.sim.emulator.links import PhysicsLink, StaticLink
 from salamander_rt.sim.emulator.mocap_stream import MocapStream, MocapStreamConfig
-from salamander_rt.sim.emulator.servo import XL320_BAUDS, EmulatedServo
+from salamander_rt.sim.emulator.servo import EmulatedServo
 
 log = logging.getLogger(__name__)
 
@@ -50,13 +51,11 @@ def line_baud(slave_fd: int, default: float) -> float:
 
 
 def baud_register(servo: EmulatedServo, rate: int) -> int:
-    """The Baud Rate register value for ``rate`` on this servo's model."""
-    if servo.protocol == 2:
-        reverse = {v: k for k, v in XL320_BAUDS.items()}
-        if rate not in reverse:
-            raise ConfigError("--start-baud", str(rate), f"an XL-320 runs at {', '.join(map(str, reverse))}")
-        return reverse[rate]
-    return round(2_000_000 / rate) - 1
+    """The Baud Rate register value for ``rate`` on this servo's model (``--start-baud``)."""
+    try:
+        return baud_to_register(servo.table.model, rate)
+    except ValueError as exc:
+        raise ConfigError("--start-baud", str(rate), str(exc)) from None
 
 
 IDLE_WAKE_S = 0.001

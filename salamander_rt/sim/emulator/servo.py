@@ -27,15 +27,13 @@ import enum
 from dataclasses import dataclass, field
 
 from salamander_rt.servos.tables import Area, ControlTable, Field
+from salamander_rt.servos.units import baud_from_register
 from salamander_rt.sim.emulator import protocol1 as p1
 from salamander_rt.sim.emulator import protocol2 as p2
 
 P1Error = p1.ErrorBit
 P2Error = p2.ErrorCode
 P2_ALERT = p2.ALERT_BIT
-
-XL320_BAUDS = {0: 9600, 1: 57600, 2: 115200, 3: 1_000_000}
-"""XL-320 Baud Rate register → bit/s (the AX-12A's is 2 000 000 / (value + 1))."""
 
 
 class Alarm(enum.IntFlag):
@@ -102,10 +100,7 @@ class EmulatedServo:
     @property
     def baud_hz(self) -> float:
         """The line speed the servo listens at, from its Baud Rate register."""
-        value = self.get(Field.BAUD_RATE)
-        if self.protocol == 2:
-            return float(XL320_BAUDS.get(value, 0))
-        return 2_000_000 / (value + 1)
+        return baud_from_register(self.table.model, self.get(Field.BAUD_RATE))
 
     @property
     def torque_enabled(self) -> bool:
