@@ -109,7 +109,10 @@ class DxlBus:
         except IO_ERRORS as exc:
             raise self._io(str(exc)) from None
 
-    def read(self, protocol: int, servo_id: int, address: int, length: int) -> Reply | None:
+    def read(self, protocol: int, servo_id: int, address: int, length: int, *, flush_late: bool = True) -> Reply | None:
+        """One read; ``None`` if no good reply came. With ``flush_late`` (the default, for everything but
+        the tick's own reads, which cannot spend the time) a failed read waits out a late reply and drops
+        it, so the next read of the same register cannot take that old reply for its own."""
         try:
             data, result, error = self.handler(protocol).readTxRx(self.port, servo_id, address, length)
         except IO_ERRORS as exc:
@@ -117,6 +120,8 @@ class DxlBus:
         self.transactions += 1
         if result != COMM_SUCCESS or len(data) != length:
             self.failures += 1
+            if flush_late:
+                self.extra_bytes_after(self.late_reply_window_s)
             return None
         return Reply(bytes(data), int(error))
 

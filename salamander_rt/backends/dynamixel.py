@@ -218,12 +218,15 @@ class DynamixelBackend(Backend):
                 for link in xl:
                     fresh[link.index] = self._take(link, replies.get(link.servo_id))
             for link in self._ax[bus]:
-                fresh[link.index] = self._take(link, bus.read(1, link.servo_id, self._feedback_address(link), 6))
+                fresh[link.index] = self._take(
+                    link, bus.read(1, link.servo_id, self._feedback_address(link), 6, flush_late=strict)
+                )
         for link in self.links:
             while not fresh[link.index] and (strict or self._time_left(start, budget_s, link) > 0):
                 self.retries += 1
                 fresh[link.index] = self._take(
-                    link, link.bus.read(link.protocol, link.servo_id, self._feedback_address(link), 6)
+                    link,
+                    link.bus.read(link.protocol, link.servo_id, self._feedback_address(link), 6, flush_late=strict),
                 )
                 if strict and not fresh[link.index] and time.monotonic() - start > STRICT_READ_TIMEOUT_S:
                     break
@@ -255,7 +258,7 @@ class DynamixelBackend(Backend):
     def _check_alarm(self, link: ServoLink, error: int) -> None:
         if link.protocol == 2 and error & P2_ALERT:
             reg = link.table[Field.HARDWARE_ERROR_STATUS]
-            status = link.bus.read(2, link.servo_id, reg.address, 1)
+            status = link.bus.read(2, link.servo_id, reg.address, 1, flush_late=False)
             bits = status.data[0] if status is not None else 0
             names = [name for bit, name in HW_ERROR_BITS.items() if bits & bit] or ["unknown"]
             raise BackendError(
@@ -274,7 +277,7 @@ class DynamixelBackend(Backend):
         self._health_next += 1
         start = link.table[Field.PRESENT_VOLTAGE].address
         length = 6 if link.protocol == 2 else 2  # XL-320: 45..50 ends at the hardware error status
-        reply = link.bus.read(link.protocol, link.servo_id, start, length)
+        reply = link.bus.read(link.protocol, link.servo_id, start, length, flush_late=False)
         if reply is None:
             return
         self._voltage[link.index] = reply.data[0] * 0.1
