@@ -6,12 +6,13 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from salamander_rt import __version__
 from salamander_rt.cli_common import positive_float
 from salamander_rt.cli_hw import cmd_emulate, cmd_pose, cmd_scan, cmd_servo
+from salamander_rt.cli_policy import add_policy_commands
 from salamander_rt.cli_run import cmd_log, cmd_run
 from salamander_rt.errors import SalamanderError
 
@@ -28,7 +29,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="walk for a while and print the paper's metrics")
     run.add_argument("--backend", default="sim", help="robot backend (default: sim, the in-process twin)")
-    run.add_argument("--spine", default="off", help="spine controller: off (8-joint, spine held straight) or sine")
+    run.add_argument(
+        "--spine", default="off", help="spine controller: off (8-joint, spine held straight), sine or policy (ONNX)"
+    )
+    run.add_argument(
+        "--policy",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="--spine policy: ONNX file (default policies/spine_sac.onnx)",
+    )
+    run.add_argument(
+        "--terrain", default="flat", choices=("flat", "easy", "hard"), help="sim backend: ground (default flat)"
+    )
     run.add_argument(
         "--duration", type=positive_float, default=24.0, metavar="S", help="walking time in s (default 24)"
     )
@@ -160,10 +173,11 @@ def build_parser() -> argparse.ArgumentParser:
     emulate.add_argument(
         "--journal", type=Path, default=None, metavar="PATH", help="write what the servos saw as JSON at exit"
     )
+    COMMANDS.update(add_policy_commands(sub))
     return parser
 
 
-COMMANDS = {
+COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "run": cmd_run,
     "scan": cmd_scan,
     "emulate": cmd_emulate,

@@ -33,10 +33,21 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     backend_type = backend_class(args.backend)
     calibration = with_torque_limit(load_calibration(args.config), args.torque_limit)
-    spine = make_spine_controller(args.spine, calibration.robot)
+    target = (calibration.twin.target_distance_m, 0.0)
+    spine = make_spine_controller(args.spine, calibration.robot, policy=args.policy, target_xy_m=target)
+    policy = getattr(spine, "policy", None)
+    if args.terrain != "flat" and args.backend != "sim":
+        raise SalamanderError(
+            f"--terrain {args.terrain}: only the sim backend has terrain; the real floor is what it is"
+        )
     options: dict[str, object] = {}
     if args.backend == "sim":
-        options = {"spine_locked": spine.locks_spine, "seed": args.seed}
+        from salamander_rt.sim.terrain import terrain_preset
+        from salamander_rt.sim.twin import Twin
+
+        twin = Twin(calibration, terrain_preset(args.terrain))
+        twin.set_terrain_seed(args.seed)
+        options = {"spine_locked": spine.locks_spine, "seed": args.seed, "twin": twin}
     elif args.backend == "dynamixel":
         options = {"port": args.port}
     backend = backend_type(calibration, **options)
@@ -53,9 +64,12 @@ def cmd_run(args: argparse.Namespace) -> int:
             args.backend,
             args.spine,
             clock.now(),
-            {"duration_s": str(args.duration)},
+            {"duration_s": str(args.duration), "terrain": args.terrain},
             lossless=isinstance(clock, SimClock),
+            policy=policy.describe() if policy is not None else None,
         )
+        if policy is not None:
+            policy.events = recorder.event
         print(f"logging to {path}")
         if mocap is not None:
             mocap.events = recorder.event

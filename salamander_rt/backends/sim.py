@@ -36,17 +36,26 @@ class SimBackend(Backend):
     """The twin as a backend.
 
     ``spine_locked`` gives the rigid 8-joint configuration; ``seed`` draws the initial joint angles
-    uniformly within ``±initial_noise_rad`` of the rest pose (deterministic for a given seed).
+    uniformly within ``±initial_noise_rad`` of the rest pose and the start heading within
+    ``±initial_yaw_noise_rad`` (deterministic for a given seed). ``twin`` reuses an already compiled
+    twin (training and evaluation open one backend per episode).
     """
 
     name = "sim"
     supports_lockstep = True
 
     def __init__(
-        self, calibration: Calibration, *, spine_locked: bool = False, seed: int = 0, initial_noise_rad: float = 0.02
+        self,
+        calibration: Calibration,
+        *,
+        spine_locked: bool = False,
+        seed: int = 0,
+        initial_noise_rad: float = 0.02,
+        initial_yaw_noise_rad: float = 0.0,
+        twin: Twin | None = None,
     ) -> None:
         super().__init__(calibration)
-        self.twin = Twin(calibration)
+        self.twin = twin if twin is not None else Twin(calibration)
         self.substeps = substeps_per_period(calibration.robot.control_period_s, self.twin.timestep_s)
         joints = calibration.robot.joints
         self._sign = np.array([j.sign for j in joints], dtype=np.float64)
@@ -57,12 +66,14 @@ class SimBackend(Backend):
         self._mocap = SimTorsoSource(self.twin)
         self._rng = np.random.default_rng(seed)
         self.initial_noise_rad = initial_noise_rad
+        self.initial_yaw_noise_rad = initial_yaw_noise_rad
 
     def _open(self) -> None:
         noise = self._rng.uniform(-self.initial_noise_rad, self.initial_noise_rad, size=self._rest.shape)
         if self.spine_locked:
             noise[self.joint_names.index("spine")] = 0.0
-        self.twin.reset(self._rest + noise)
+        yaw = self._rng.uniform(-self.initial_yaw_noise_rad, self.initial_yaw_noise_rad)
+        self.twin.reset(self._rest + noise, yaw_rad=yaw)
         self.twin.set_spine_locked(self.spine_locked)
         self.twin.set_torque_enabled(False)
 

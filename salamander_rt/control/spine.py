@@ -9,7 +9,12 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
 
 from salamander_rt.backends.frames import SensorFrame
 from salamander_rt.config import RobotConfig
@@ -35,6 +40,17 @@ class SpineController(ABC):
 
     @abstractmethod
     def target(self, tick: SpineInput) -> float: ...
+
+
+class JointTargets(ABC):
+    """Overrides the walking targets of ``joint_names`` after gait and spine (the pure-RL baselines,
+    whose policy drives the legs, or legs and spine); must not do I/O."""
+
+    joint_names: tuple[str, ...]
+
+    @abstractmethod
+    def targets(self, tick: SpineInput) -> NDArray[np.float64]:
+        """Targets (rad) for ``joint_names``, in that order."""
 
 
 class OffSpine(SpineController):
@@ -63,14 +79,26 @@ class SineSpine(SpineController):
         return self.amplitude_rad * math.sin(2.0 * math.pi * (tick.phase - self.phase_lag))
 
 
-SPINE_CONTROLLERS = ("off", "sine")
+SPINE_CONTROLLERS = ("off", "sine", "policy")
 
 
-def make_spine_controller(name: str, robot: RobotConfig) -> SpineController:
-    """Build the named controller from the robot config."""
+def make_spine_controller(
+    name: str,
+    robot: RobotConfig,
+    *,
+    policy: Path | None = None,
+    target_xy_m: tuple[float, float] = (2.0, 0.0),
+    events: Callable[[float, int, str], None] | None = None,
+) -> SpineController:
+    """Build the named controller from the robot config; ``policy`` is the ONNX file of ``policy``
+    (default: the shipped ``policies/spine_sac.onnx``), validated here, before any servo moves."""
     rest = next(joint.rest_rad for joint in robot.joints if joint.name == "spine")
     if name == "off":
         return OffSpine(rest)
     if name == "sine":
         return SineSpine(robot.sine_spine.amplitude_rad, robot.sine_spine.phase_lag)
+    if name == "policy":
+        from salamander_rt.control.policy import DEFAULT_POLICY, OnnxPolicy, PolicySpine
+
+        return PolicySpine(OnnxPolicy(policy or DEFAULT_POLICY, robot, target_xy_m, events=events))
     raise ConfigError("--spine", name, f"unknown spine controller; available: {', '.join(SPINE_CONTROLLERS)}")

@@ -35,7 +35,11 @@ def _git_commit() -> str:
 
 
 def run_metadata(
-    calibration: Calibration, backend_name: str, spine_name: str, extra: dict[str, str]
+    calibration: Calibration,
+    backend_name: str,
+    spine_name: str,
+    extra: dict[str, str],
+    policy: dict[str, str] | None = None,
 ) -> dict[str, dict[str, str]]:
     versions = {"salamander-rt": __version__, "python": platform.python_version()}
     for name in VERSIONED:
@@ -55,7 +59,7 @@ def run_metadata(
             for j in calibration.robot.joints
         },
         "versions": versions,
-        "policy": {"sha256": "none", "controller": spine_name},
+        "policy": {"controller": spine_name, **(policy or {"sha256": "none"})},
     }
 
 
@@ -68,6 +72,7 @@ def open_recorder(
     extra: dict[str, str],
     *,
     lossless: bool = False,
+    policy: dict[str, str] | None = None,
 ) -> Recorder:
     path.parent.mkdir(parents=True, exist_ok=True)
     gait = GaitParams.from_config(calibration.robot.gait)
@@ -75,7 +80,7 @@ def open_recorder(
         path,
         calibration.robot,
         clock_now_s=clock_now_s,
-        metadata=run_metadata(calibration, backend_name, spine_name, extra),
+        metadata=run_metadata(calibration, backend_name, spine_name, extra, policy),
         robot_description=build_urdf(calibration),
         stance=lambda phase: [bool(s) for s in stance_mask(phase, gait)],
         kinematics=Kinematics(calibration).frames,

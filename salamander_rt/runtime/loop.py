@@ -34,7 +34,7 @@ from salamander_rt.config import GaitConfig, RobotConfig
 from salamander_rt.control.gait import LEG_JOINT_ORDER, GaitParams, leg_targets
 from salamander_rt.control.ramp import smooth_step
 from salamander_rt.control.safety import Safety
-from salamander_rt.control.spine import SpineController, SpineInput
+from salamander_rt.control.spine import JointTargets, SpineController, SpineInput
 from salamander_rt.errors import SalamanderError
 from salamander_rt.mocap.base import MocapPose, MocapSource
 from salamander_rt.record.tick import TickRecord
@@ -74,6 +74,7 @@ class ControlLoop:
         observer: Callable[[TickRecord], None] | None = None,
         events: Callable[[float, int, str], None] | None = None,
         mocap: MocapSource | None = None,
+        override: JointTargets | None = None,
     ) -> None:
         self.backend = backend
         self.clock = clock
@@ -87,6 +88,8 @@ class ControlLoop:
         names = robot.joint_names
         self._legs = np.array([names.index(n) for n in LEG_JOINT_ORDER])
         self._spine = names.index("spine")
+        self.override = override
+        self._override = np.array([names.index(n) for n in override.joint_names]) if override else None
         self._rest = np.array([joint.rest_rad for joint in robot.joints])
         self._mocap = mocap if mocap is not None else backend.mocap()
         self._events = events
@@ -104,10 +107,7 @@ class ControlLoop:
         gc.freeze()  # start-up objects are permanent; collections in the loop stay short
         self.backend.enable_torque()
         try:
-            measured = self.backend.read().position_rad
-            self._timer.origin_s = self.clock.now()  # the grid starts once the robot is armed
-            self._event(LOG_INFO, "armed: torque on")
-            self._settle(measured)
+            self.arm_and_settle()
             self._walk(walk_duration_s)
             self._ramp_to_rest()
         except BaseException as exc:
@@ -127,6 +127,26 @@ class ControlLoop:
         return report
 
     # -- run phases ---------------------------------------------------------------------------
+    def arm_and_settle(self) -> None:
+        """With torque just enabled: start the tick grid and ramp to the rest pose over ``settle_s``."""
+        measured = self.backend.read().position_rad
+        self._timer.origin_s = self.clock.now()  # the grid starts once the robot is armed
+        self._event(LOG_INFO, "armed: torque on")
+        self._settle(measured)
+
+    def walk_tick(self, index: int) -> None:
+        """Walking tick number ``index`` (from 0): the gait amplitude ramps in over ``ramp_in_s``.
+
+        ``run`` calls it for every due slot; a training environment drives it directly."""
+        walk_time_s = index * self.period_s
+        ramp_s = self.schedule.ramp_in_s
+        weight = 1.0 if ramp_s <= 0.0 else min(1.0, walk_time_s / ramp_s)
+        self._step("walk", weight=weight, walk_time_s=walk_time_s)
+
+    def walk_phase(self, index: int) -> float:
+        """Gait phase of walking tick ``index``."""
+        return (index * self.period_s * self.gait.frequency_hz) % 1.0
+
     def _due(self, duration_s: float) -> Iterator[tuple[int, int]]:
         """``(index, count)`` of each slot of the next ``duration_s`` still due; each ``_step`` moves on
         at least one slot, and slots lost to an overrun are skipped, not run late."""
@@ -141,11 +161,8 @@ class ControlLoop:
             self._step("settle", weight=1.0 - smooth_step(2.0 * (index + 1) / count), hold=start)
 
     def _walk(self, duration_s: float) -> None:
-        ramp_s = self.schedule.ramp_in_s
         for index, _ in self._due(duration_s):
-            walk_time_s = index * self.period_s
-            weight = 1.0 if ramp_s <= 0.0 else min(1.0, walk_time_s / ramp_s)
-            self._step("walk", weight=weight, walk_time_s=walk_time_s)
+            self.walk_tick(index)
 
     def _ramp_to_rest(self) -> None:
         start = self._last_command.position_rad.copy()
@@ -176,7 +193,7 @@ class ControlLoop:
         work_start = time.perf_counter()
         frame = self._read()
         mocap = self._mocap.latest() if self._mocap is not None else None
-        phase = (walk_time_s * self.gait.frequency_hz) % 1.0 if hold is None else 0.0
+        phase = self.walk_phase(round(walk_time_s / self.period_s)) if hold is None else 0.0
         pose = hold if hold is not None else self._walking_pose(phase, frame, mocap)
         command = self.safety.apply(self._rest + weight * (pose - self._rest))
         self.backend.write(command)
@@ -214,5 +231,8 @@ class ControlLoop:
     def _walking_pose(self, phase: float, frame: SensorFrame, mocap: MocapPose | None) -> NDArray[np.float64]:
         pose = self._rest.copy()
         pose[self._legs] = leg_targets(phase, self.gait)
-        pose[self._spine] = self.spine.target(SpineInput(phase, frame, mocap))
+        tick = SpineInput(phase, frame, mocap)
+        pose[self._spine] = self.spine.target(tick)
+        if self.override is not None:
+            pose[self._override] = self.override.targets(tick)
         return pose

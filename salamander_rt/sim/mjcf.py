@@ -17,6 +17,7 @@ from __future__ import annotations
 from salamander_rt.config import LEGS, SPINE_JOINT, Calibration, TwinConfig
 from salamander_rt.servos.specs import AX12A, SERVO_MODELS, XL320
 from salamander_rt.sim.servo_model import ServoDynamics
+from salamander_rt.sim.terrain import TerrainPreset, grid_shape
 
 _ROBOT_GEOM = 'contype="2" conaffinity="1"'
 _VISUAL_GEOM = 'contype="0" conaffinity="0"'
@@ -65,8 +66,25 @@ def _leg(leg: str, x_m: float, twin: TwinConfig, joint_attrs: dict[str, str]) ->
       </body>"""
 
 
-def build_mjcf(calibration: Calibration) -> str:
-    """The twin as an MJCF string; joint and actuator names equal the joint table's names."""
+def _terrain_xml(preset: TerrainPreset | None) -> tuple[str, str]:
+    """(asset, geom) of the heightfield ``terrain``; its heights are filled in by the twin."""
+    if preset is None:
+        return "", ""
+    rows, cols = grid_shape(preset)
+    size = _vec(preset.half_size_m[0], preset.half_size_m[1], preset.height_m, 0.01)
+    asset = f'<hfield name="terrain" nrow="{rows}" ncol="{cols}" size="{size}"/>'
+    geom = (
+        f'<geom name="terrain" type="hfield" hfield="terrain" pos="{_vec(preset.centre_x_m, 0, 0)}" '
+        f'rgba="0.55 0.5 0.42 1" friction="0.8 0.005 0.0001" contype="1" conaffinity="2"/>'
+    )
+    return asset, geom
+
+
+def build_mjcf(calibration: Calibration, terrain: TerrainPreset | None = None) -> str:
+    """The twin as an MJCF string; joint and actuator names equal the joint table's names.
+
+    With ``terrain`` a heightfield geom ``terrain`` lies on the floor (heights set by the twin)."""
+    terrain_asset, terrain_geom = _terrain_xml(terrain)
     twin = calibration.twin
     dynamics = {name: ServoDynamics.from_spec(SERVO_MODELS[name], params) for name, params in twin.servos.items()}
     joint_attrs = {
@@ -102,11 +120,13 @@ def build_mjcf(calibration: Calibration) -> str:
   <asset>
     <texture name="grid" type="2d" builtin="checker" rgb1="0.85 0.85 0.85" rgb2="0.7 0.7 0.7" width="256" height="256"/>
     <material name="grid" texture="grid" texrepeat="40 40"/>
+    {terrain_asset}
   </asset>
   <worldbody>
     <light name="sun" pos="1 0 3" dir="0 0 -1" directional="true"/>
     <geom name="floor" type="plane" size="6 6 0.1" material="grid" friction="{twin.floor_friction:.12g} 0.005 0.0001"
           contype="1" conaffinity="2"/>
+    {terrain_geom}
     <geom name="target" type="sphere" size="{twin.target_radius_m:.12g}" pos="{_vec(twin.target_distance_m, 0, twin.target_radius_m)}"
           rgba="0.9 0.05 0.05 1" {_VISUAL_GEOM}/>
     <camera name="side" pos="0.1 -0.55 0.3" xyaxes="1 0 0 0 0.5 0.87" mode="trackcom"/>

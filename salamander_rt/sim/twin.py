@@ -13,6 +13,7 @@ from numpy.typing import NDArray
 from salamander_rt.config import LEGS, SPINE_JOINT, Calibration
 from salamander_rt.errors import TimingError
 from salamander_rt.sim.mjcf import build_mjcf
+from salamander_rt.sim.terrain import TerrainPreset, heightfield
 
 
 def substeps_per_period(period_s: float, timestep_s: float) -> int:
@@ -30,9 +31,10 @@ def substeps_per_period(period_s: float, timestep_s: float) -> int:
 class Twin:
     """One MuJoCo model and data of the robot; goals in, named state out."""
 
-    def __init__(self, calibration: Calibration) -> None:
+    def __init__(self, calibration: Calibration, terrain: TerrainPreset | None = None) -> None:
         self.calibration = calibration
-        self.model = mujoco.MjModel.from_xml_string(build_mjcf(calibration))
+        self.terrain = terrain
+        self.model = mujoco.MjModel.from_xml_string(build_mjcf(calibration, terrain))
         self.data = mujoco.MjData(self.model)
         names = calibration.robot.joint_names
         self.joint_names = names
@@ -50,6 +52,17 @@ class Twin:
         self._foot_slot = {int(g): i for i, g in enumerate(self._feet)}
         self._spine_index = names.index(SPINE_JOINT)
         self.torque_enabled = True
+        self._ground = {self._floor}
+        if terrain is not None:
+            self._ground.add(self.model.geom("terrain").id)
+            self.set_terrain_seed(0)
+
+    def set_terrain_seed(self, seed: int) -> None:
+        """Draw the heightfield of the twin's terrain preset from ``seed`` (no-op on flat ground)."""
+        if self.terrain is None:
+            return
+        heights = heightfield(self.terrain, seed)
+        self.model.hfield_data[:] = (heights / self.terrain.height_m).ravel()
 
     @property
     def timestep_s(self) -> float:
@@ -59,9 +72,15 @@ class Twin:
     def time_s(self) -> float:
         return float(self.data.time)
 
-    def reset(self, joint_rad: NDArray[np.float64]) -> None:
-        """Put the robot at the origin with the given joint angles and goals, feet just above the floor."""
+    def reset(
+        self, joint_rad: NDArray[np.float64], *, yaw_rad: float = 0.0, xy_m: tuple[float, float] = (0.0, 0.0)
+    ) -> None:
+        """Put the robot at ``xy_m`` (origin by default) heading ``yaw_rad`` with the given joint angles and
+        goals, feet just above the floor."""
         mujoco.mj_resetData(self.model, self.data)
+        root = self._root_qpos
+        self.data.qpos[root : root + 2] += xy_m
+        self.data.qpos[root + 3 : root + 7] = (np.cos(yaw_rad / 2), 0.0, 0.0, np.sin(yaw_rad / 2))
         self.data.qpos[self._qpos] = joint_rad
         self.data.ctrl[self._act] = joint_rad
         mujoco.mj_forward(self.model, self.data)
@@ -102,6 +121,13 @@ class Twin:
         self.model.actuator_forcerange[self._act, 0] = -limit
         self.model.actuator_forcerange[self._act, 1] = limit
 
+    def set_force_range_nm(self, limit_nm: float | None) -> None:
+        """Give every actuator the force range ±``limit_nm`` (the RL baselines' actuators); ``None``
+        restores each servo's stall torque."""
+        limit = self._stall if limit_nm is None else np.full_like(self._stall, limit_nm)
+        self.model.actuator_forcerange[self._act, 0] = -limit
+        self.model.actuator_forcerange[self._act, 1] = limit
+
     def set_spine_locked(self, locked: bool) -> None:
         """Lock the spine straight: the paper's 8-joint configuration."""
         self.data.eq_active[self._spine_lock] = locked
@@ -134,7 +160,7 @@ class Twin:
         contacts = self.data.contact
         for i in range(self.data.ncon):
             g1, g2 = int(contacts.geom1[i]), int(contacts.geom2[i])
-            other = g2 if g1 == self._floor else g1 if g2 == self._floor else -1
+            other = g2 if g1 in self._ground else g1 if g2 in self._ground else -1
             slot = self._foot_slot.get(other)
             if slot is not None:
                 touching[slot] = True

@@ -1,0 +1,238 @@
+"""ONNX policies in the loop: one onnxruntime session, validated at load, run at the policy rate.
+
+A policy file must have one input ``obs`` (float32, ``batch × observation size``) and one output
+``action`` (float32, ``batch × len(action_joints)``, rad), and the metadata written by
+``salamander-rt train`` (keys ``salamander_rt.<name>``, JSON values):
+
+==================  =========================================================================
+key                 meaning
+==================  =========================================================================
+``spec_hash``       hash of the observation spec it was trained on (must equal ours)
+``action_joints``   joint names of the action entries, in order
+``action_low``      lower bound of each action entry (rad), within the joint's limits
+``action_high``     upper bound (rad)
+``policy_rate_hz``  decisions per second; must divide the control rate
+``method``          ``hybrid-policy``, ``rl`` or ``rl-star`` (``control/methods.py``)
+``seed``, ``steps``, ``training_config``, ``evaluation``   provenance (the model card's numbers)
+==================  =========================================================================
+
+Between decisions the last action is held. An output that is NaN, infinite or outside the bounds is
+not applied: the last valid action is held, the fault is counted and reported as an event.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from salamander_rt.config import RobotConfig
+from salamander_rt.control.observation import ObservationBuilder
+from salamander_rt.control.spine import JointTargets, SpineController, SpineInput
+from salamander_rt.errors import ConfigError
+
+log = logging.getLogger(__name__)
+
+INPUT_NAME, OUTPUT_NAME = "obs", "action"
+METADATA_PREFIX = "salamander_rt."
+REQUIRED_METADATA = ("spec_hash", "action_joints", "action_low", "action_high", "policy_rate_hz", "method")
+BOUND_TOLERANCE_RAD = 1e-6
+LOG_WARN = 30
+DEFAULT_POLICY = Path(__file__).resolve().parents[2] / "policies" / "spine_sac.onnx"
+
+EventSink = Callable[[float, int, str], None]
+
+
+def metadata_key(name: str) -> str:
+    return METADATA_PREFIX + name
+
+
+def _refuse(path: Path, check: str, problem: str) -> ConfigError:
+    return ConfigError(str(path), check, f"{problem}; re-export the policy with `salamander-rt train`")
+
+
+class OnnxPolicy:
+    """A validated policy session; :meth:`decide` is called every tick and runs the model every
+    ``decimation``-th call."""
+
+    def __init__(
+        self,
+        path: Path,
+        robot: RobotConfig,
+        target_xy_m: tuple[float, float],
+        *,
+        events: EventSink | None = None,
+    ) -> None:
+        import onnxruntime as ort
+
+        self.path = path
+        if not path.is_file():
+            raise ConfigError(str(path), "--policy", "no such policy file; train one or pass --policy FILE")
+        options = ort.SessionOptions()
+        options.intra_op_num_threads = 1
+        options.inter_op_num_threads = 1
+        options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+        try:
+            self.session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+        except Exception as exc:  # onnxruntime raises its own untyped errors for unreadable models
+            raise _refuse(path, "model", f"onnxruntime cannot load it ({exc})") from exc
+        self.builder = ObservationBuilder(robot.joint_names, target_xy_m)
+        self.metadata = self._read_metadata()
+        self.action_joints = tuple(str(n) for n in self.metadata["action_joints"])  # type: ignore[attr-defined]
+        self._check_io()
+        self._check_action(robot)
+        self.decimation = self._check_rate(robot.control_rate_hz)
+        self.events = events
+        self.faults = 0
+        self._calls = 0
+        self._obs = np.zeros((1, self.builder.size), dtype=np.float32)
+        self._out = np.zeros((1, len(self.action_joints)), dtype=np.float32)
+        self._binding = self.session.io_binding()
+        self._binding.bind_ortvalue_input(INPUT_NAME, ort.OrtValue.ortvalue_from_numpy(self._obs))
+        self._binding.bind_ortvalue_output(OUTPUT_NAME, ort.OrtValue.ortvalue_from_numpy(self._out))
+        joints = {j.name: j for j in robot.joints}
+        self.action = np.array([joints[n].rest_rad for n in self.action_joints])
+
+    def describe(self) -> dict[str, str]:
+        """Provenance for the log's ``policy`` metadata record."""
+        import hashlib
+
+        keys = ("method", "spec_hash", "seed", "steps", "policy_rate_hz", "wall_time_s")
+        return {
+            "file": str(self.path),
+            "sha256": hashlib.sha256(self.path.read_bytes()).hexdigest(),
+            **{k: json.dumps(self.metadata[k]) for k in keys if k in self.metadata},
+        }
+
+    # -- validation at load ----------------------------------------------------------------------
+    def _read_metadata(self) -> dict[str, object]:
+        raw = self.session.get_modelmeta().custom_metadata_map
+        missing = [k for k in REQUIRED_METADATA if metadata_key(k) not in raw]
+        if missing:
+            raise _refuse(self.path, "metadata", f"missing {', '.join(metadata_key(k) for k in missing)}")
+        try:
+            meta = {k[len(METADATA_PREFIX) :]: json.loads(v) for k, v in raw.items() if k.startswith(METADATA_PREFIX)}
+        except json.JSONDecodeError as exc:
+            raise _refuse(self.path, "metadata", f"a value is not JSON ({exc})") from exc
+        if meta["spec_hash"] != self.builder.hash:
+            raise _refuse(
+                self.path,
+                "metadata spec_hash",
+                f"the policy was trained on observation spec {meta['spec_hash']}, this build has "
+                f"{self.builder.hash} (control/observation.py changed)",
+            )
+        return meta
+
+    def _check_io(self) -> None:
+        inputs, outputs = self.session.get_inputs(), self.session.get_outputs()
+        if [i.name for i in inputs] != [INPUT_NAME] or [o.name for o in outputs] != [OUTPUT_NAME]:
+            raise _refuse(
+                self.path,
+                "input/output names",
+                f"expected input {INPUT_NAME!r} and output {OUTPUT_NAME!r}, got inputs "
+                f"{[i.name for i in inputs]} and outputs {[o.name for o in outputs]}",
+            )
+        for arg, size in ((inputs[0], self.builder.size), (outputs[0], len(self.action_joints))):
+            if arg.type != "tensor(float)" or len(arg.shape) != 2 or arg.shape[1] != size:
+                raise _refuse(
+                    self.path,
+                    f"{arg.name} shape",
+                    f"expected float32 [batch, {size}], got {arg.type} {arg.shape}",
+                )
+
+    def _check_action(self, robot: RobotConfig) -> None:
+        joints = {j.name: j for j in robot.joints}
+        unknown = [n for n in self.action_joints if n not in joints]
+        if unknown or not self.action_joints:
+            raise _refuse(self.path, "metadata action_joints", f"unknown joints {unknown or '(none)'}")
+        self.low = np.asarray(self.metadata["action_low"], dtype=np.float64)
+        self.high = np.asarray(self.metadata["action_high"], dtype=np.float64)
+        for name, low, high in zip(self.action_joints, self.low, self.high, strict=True):
+            joint = joints[name]
+            if not joint.min_rad - BOUND_TOLERANCE_RAD <= low < high <= joint.max_rad + BOUND_TOLERANCE_RAD:
+                raise _refuse(
+                    self.path,
+                    "metadata action bounds",
+                    f"{name}: [{low:g}, {high:g}] rad is not within the joint limits "
+                    f"[{joint.min_rad:g}, {joint.max_rad:g}] of robot.toml",
+                )
+
+    def _check_rate(self, control_rate_hz: float) -> int:
+        rate = float(self.metadata["policy_rate_hz"])  # type: ignore[arg-type]
+        ratio = control_rate_hz / rate if rate > 0 else 0.0
+        if rate <= 0 or abs(ratio - round(ratio)) > 1e-9:
+            raise _refuse(
+                self.path,
+                "metadata policy_rate_hz",
+                f"{rate:g} Hz does not divide the control rate {control_rate_hz:g} Hz",
+            )
+        return round(ratio)
+
+    # -- the tick --------------------------------------------------------------------------------
+    def decide(self, tick: SpineInput) -> NDArray[np.float64]:
+        """The action for this tick (rad, ``action_joints`` order): a new decision every
+        ``decimation`` calls, else the last one."""
+        if self._calls % self.decimation == 0:
+            self._obs[0] = self.builder.observe(tick)
+            self.session.run_with_iobinding(self._binding)
+            out = self._out[0]
+            if (
+                np.isfinite(out).all()
+                and (out >= self.low - BOUND_TOLERANCE_RAD).all()
+                and (out <= self.high + BOUND_TOLERANCE_RAD).all()
+            ):
+                self.action[:] = out
+            else:
+                self._fault(tick.frame.stamp_s, out)
+        self._calls += 1
+        return self.action
+
+    def _fault(self, stamp_s: float, out: NDArray[np.float32]) -> None:
+        self.faults += 1
+        if self.faults == 1 or self.faults % 100 == 0:
+            text = (
+                f"policy output {out.tolist()} is not finite or outside its bounds; "
+                f"holding {self.action.tolist()} ({self.faults} so far)"
+            )
+            log.warning(text)
+            if self.events is not None:
+                self.events(stamp_s, LOG_WARN, text)
+
+    def reset(self) -> None:
+        """A new walk: forget the velocity history and start deciding on the next call."""
+        self.builder.reset()
+        self._calls = 0
+
+
+class PolicySpine(SpineController):
+    """The learned spine: an :class:`OnnxPolicy` whose one action entry is ``spine``."""
+
+    name = "policy"
+
+    def __init__(self, policy: OnnxPolicy) -> None:
+        if policy.action_joints != ("spine",):
+            raise _refuse(
+                policy.path,
+                "metadata action_joints",
+                f"a spine policy drives ['spine'], this one drives {list(policy.action_joints)} "
+                "(evaluate it with `salamander-rt eval --method rl`)",
+            )
+        self.policy = policy
+
+    def target(self, tick: SpineInput) -> float:
+        return float(self.policy.decide(tick)[0])
+
+
+class PolicyTargets(JointTargets):
+    """A pure-RL policy driving ``action_joints`` (legs, or legs and spine)."""
+
+    def __init__(self, policy: OnnxPolicy) -> None:
+        self.policy = policy
+        self.joint_names = policy.action_joints
+
+    def targets(self, tick: SpineInput) -> NDArray[np.float64]:
+        return self.policy.decide(tick)

@@ -1,0 +1,209 @@
+"""The paper's evaluation: many seeded episodes per method, in worker processes, aggregated by seed.
+
+An episode (``eval/episode.py``) starts from a randomised initial state and walks until it has both
+reached the goal (torso within 0.15 m of the target) and walked 24 s, or until the step budget or a
+fall. MDB and DY are taken over the trajectory up to the goal (the paper's episode ends there); ATB
+counts control ticks (100 Hz) to the goal; the 24 s forward displacement is ``x(24 s) − x(0)``.
+Each of ``seeds`` seeds runs ``episodes`` episodes; every figure is the mean over a seed's episodes,
+reported as mean ± std over seeds.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable, Iterator
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from salamander_rt.config import Calibration, load_calibration
+from salamander_rt.control.methods import Method, make_method
+from salamander_rt.control.spine import JointTargets, OffSpine, SineSpine, SpineController
+from salamander_rt.eval.episode import Episode
+from salamander_rt.eval.metrics import (
+    GOAL_RADIUS_M,
+    first_goal_index,
+    is_success,
+    max_lateral_deviation_m,
+    min_distance_to_target_m,
+)
+from salamander_rt.sim.terrain import terrain_preset
+from salamander_rt.sim.twin import Twin
+
+DISPLACEMENT_AT_S = 24.0
+FALL_TILT_RAD = 0.8
+SAMPLE_EVERY_TICKS = 10
+"""Trajectory samples for the plots (every 0.1 s); the metrics use every tick."""
+
+
+@dataclass(frozen=True)
+class EvalSpec:
+    """One method to evaluate (``policy`` for the policy methods)."""
+
+    method: str
+    policy: Path | None = None
+
+    @property
+    def label(self) -> str:
+        return self.method
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    method: str
+    seed: int
+    episode: int
+    mdb_m: float
+    dy_m: float
+    ticks_to_goal: int | None
+    success: bool
+    displacement_24s_m: float
+    fell: bool
+    times_s: NDArray[np.float64] = field(repr=False)
+    xy_m: NDArray[np.float64] = field(repr=False)
+
+
+def episode_seed(seed: int, episode: int) -> int:
+    return 1_000_003 * (seed + 1) + episode
+
+
+class _Worker:
+    """Per-process state: the calibration, one compiled twin, the loaded policies."""
+
+    calibration: Calibration | None = None
+    twin: Twin | None = None
+    controllers: dict[str, tuple[Method, Callable[[], tuple[SpineController, JointTargets | None]]]] = {}  # noqa: RUF012
+
+
+def _init_worker(config_path: Path | None, terrain: str, specs: tuple[EvalSpec, ...]) -> None:
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    calibration = load_calibration(config_path)
+    _Worker.calibration = calibration
+    _Worker.twin = Twin(calibration, terrain_preset(terrain))
+    _Worker.controllers = {spec.method: controller_factory(calibration, spec) for spec in specs}
+
+
+def controller_factory(
+    calibration: Calibration, spec: EvalSpec
+) -> tuple[Method, Callable[[], tuple[SpineController, JointTargets | None]]]:
+    """The method and a function giving fresh controllers for one episode."""
+    robot = calibration.robot
+    target = (calibration.twin.target_distance_m, 0.0)
+    if spec.method in ("hildebrand", "hybrid-sine"):
+        method = make_method(spec.method)
+        sine = robot.sine_spine
+        return method, lambda: (
+            OffSpine() if spec.method == "hildebrand" else SineSpine(sine.amplitude_rad, sine.phase_lag),
+            None,
+        )
+    from salamander_rt.control.policy import DEFAULT_POLICY, OnnxPolicy, PolicySpine, PolicyTargets
+
+    policy = OnnxPolicy(spec.policy or DEFAULT_POLICY, robot, target)
+    declared = str(policy.metadata["method"])
+    if declared != spec.method:
+        from salamander_rt.errors import ConfigError
+
+        raise ConfigError(
+            str(policy.path), "metadata method", f"the policy is a {declared!r} policy, not {spec.method!r}"
+        )
+    method = make_method(spec.method, joints=int(policy.metadata.get("joints", 9)))  # type: ignore[call-overload]
+
+    def fresh() -> tuple[SpineController, JointTargets | None]:
+        policy.reset()
+        if spec.method == "hybrid-policy":
+            return PolicySpine(policy), None
+        return OffSpine(), PolicyTargets(policy)
+
+    return method, fresh
+
+
+def run_episode(method_name: str, seed: int, index: int, budget_s: float) -> EpisodeResult:
+    calibration, twin = _Worker.calibration, _Worker.twin
+    assert calibration is not None and twin is not None, "worker not initialised"
+    method, fresh = _Worker.controllers[method_name]
+    spine, override = fresh()
+    s = episode_seed(seed, index)
+    twin.set_terrain_seed(s)
+    episode = Episode(calibration, method, s, spine, override=override, twin=twin)
+    period = calibration.robot.control_period_s
+    budget = round(budget_s / period)
+    at_24 = round(DISPLACEMENT_AT_S / period)
+    xy = np.empty((budget + 1, 2))
+    xy[0] = episode.torso_xy_m()
+    goal_tick: int | None = None
+    fell = False
+    ticks = 0
+    target = episode.target_xy_m
+    while ticks < budget:
+        episode.run_ticks(1)
+        ticks += 1
+        xy[ticks] = episode.torso_xy_m()
+        if goal_tick is None and math.hypot(target[0] - xy[ticks, 0], target[1] - xy[ticks, 1]) <= GOAL_RADIUS_M:
+            goal_tick = ticks
+        if episode.tilt_rad() > FALL_TILT_RAD:
+            fell = True
+            break
+        if goal_tick is not None and ticks >= at_24:
+            break
+    episode.close()
+    track = xy[: ticks + 1]
+    until_goal = track[: (goal_tick or ticks) + 1]
+    mdb = min_distance_to_target_m(until_goal, target)
+    dy = max_lateral_deviation_m(until_goal)
+    displacement = float(track[min(at_24, ticks), 0] - track[0, 0])
+    assert goal_tick is None or first_goal_index(track, target) == goal_tick
+    times = np.arange(0, ticks + 1, SAMPLE_EVERY_TICKS, dtype=np.float64) * period
+    return EpisodeResult(
+        method_name,
+        seed,
+        index,
+        mdb,
+        dy,
+        goal_tick,
+        is_success(mdb, dy) and not fell,
+        displacement,
+        fell,
+        times,
+        track[::SAMPLE_EVERY_TICKS].copy(),
+    )
+
+
+def _run_chunk(args: tuple[str, int, int, float]) -> EpisodeResult:
+    return run_episode(*args)
+
+
+def evaluate(
+    specs: tuple[EvalSpec, ...],
+    *,
+    episodes: int,
+    seeds: int,
+    terrain: str = "flat",
+    workers: int = 1,
+    budget_s: float = 60.0,
+    config_path: Path | None = None,
+    progress: bool = True,
+) -> Iterator[EpisodeResult]:
+    """Every (method, seed, episode), in worker processes; results arrive as they finish."""
+    calibration = load_calibration(config_path)
+    for spec in specs:  # refuse a bad policy here, with its message, before any worker starts
+        controller_factory(calibration, spec)
+    jobs = [
+        (spec.method, seed, episode, budget_s) for spec in specs for seed in range(seeds) for episode in range(episodes)
+    ]
+    if workers <= 1:
+        _init_worker(config_path, terrain, specs)
+        results: Iterator[EpisodeResult] = map(_run_chunk, jobs)
+        yield from _progress(results, len(jobs), progress)
+        return
+    with ProcessPoolExecutor(workers, initializer=_init_worker, initargs=(config_path, terrain, specs)) as pool:
+        yield from _progress(pool.map(_run_chunk, jobs, chunksize=4), len(jobs), progress)
+
+
+def _progress(results: Iterator[EpisodeResult], total: int, enabled: bool) -> Iterator[EpisodeResult]:
+    from tqdm import tqdm
+
+    yield from tqdm(results, total=total, unit="episode", disable=not enabled)

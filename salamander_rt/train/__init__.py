@@ -1,0 +1,1 @@
+"""Training the spine policy (and the pure-RL baselines) in the twin; needs the ``train`` extra."""

@@ -1,0 +1,163 @@
+"""A gymnasium environment built from the runtime's own twin, control loop, gait and observation.
+
+One environment step is one policy decision: the action is held for ``decimation`` control ticks
+(the runtime's policy controller holds its output the same way), then the observation is built by
+the same :class:`~salamander_rt.control.observation.ObservationBuilder` the runtime uses.
+
+Action (``Box``, rad): the targets of ``method.action_joints`` within each joint's limits — for the
+hybrid method the one entry ``spine``. Observation: the spec of ``control/observation.py``.
+An episode ends at the goal (distance ≤ 0.15 m), on a fall (tilt > 0.8 rad) or at the step budget.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+
+from salamander_rt.config import Calibration
+from salamander_rt.control.methods import Method
+from salamander_rt.control.observation import ObservationBuilder
+from salamander_rt.control.spine import JointTargets, OffSpine, SineSpine, SpineController, SpineInput
+from salamander_rt.eval.episode import Episode
+from salamander_rt.eval.metrics import GOAL_RADIUS_M
+from salamander_rt.sim.twin import Twin
+from salamander_rt.train.reward import RewardWeights, step_reward
+
+FALL_TILT_RAD = 0.8
+
+
+class HeldSpine(SpineController):
+    """The spine target the environment last set (what the agent chose)."""
+
+    name = "held"
+
+    def __init__(self, value_rad: float) -> None:
+        self.value_rad = value_rad
+
+    def target(self, tick: SpineInput) -> float:
+        return self.value_rad
+
+
+class HeldTargets(JointTargets):
+    """Joint targets the environment last set (the pure-RL baselines)."""
+
+    def __init__(self, joint_names: tuple[str, ...], value_rad: NDArray[np.float64]) -> None:
+        self.joint_names = joint_names
+        self.value_rad = value_rad
+
+    def targets(self, tick: SpineInput) -> NDArray[np.float64]:
+        return self.value_rad
+
+
+def policy_decimation(control_rate_hz: float, policy_rate_hz: float) -> int:
+    """Control ticks per policy decision; the policy rate must divide the control rate."""
+    from salamander_rt.errors import ConfigError
+
+    ratio = control_rate_hz / policy_rate_hz
+    n = round(ratio)
+    if n < 1 or abs(ratio - n) > 1e-9:
+        raise ConfigError(
+            "policy_rate_hz",
+            f"{policy_rate_hz:g}",
+            f"must divide the control rate {control_rate_hz:g} Hz (e.g. {control_rate_hz / 4:g} Hz)",
+        )
+    return n
+
+
+class SalamanderEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
+    """The twin walking the Hildebrand gait, with the policy on ``method.action_joints``."""
+
+    metadata = {"render_modes": []}  # noqa: RUF012 - gymnasium's convention
+
+    def __init__(
+        self,
+        calibration: Calibration,
+        method: Method,
+        *,
+        policy_rate_hz: float = 25.0,
+        episode_s: float = 40.0,
+        weights: RewardWeights | None = None,
+        seed: int = 0,
+        stop_at_goal: bool = True,
+    ) -> None:
+        robot = calibration.robot
+        self.calibration = calibration
+        self.method = method
+        self.stop_at_goal = stop_at_goal
+        self.weights = weights or RewardWeights()
+        self.decimation = policy_decimation(robot.control_rate_hz, policy_rate_hz)
+        self.max_steps = round(episode_s * policy_rate_hz)
+        self.target_xy_m = (calibration.twin.target_distance_m, 0.0)
+        self.builder = ObservationBuilder(robot.joint_names, self.target_xy_m)
+        joints = {j.name: j for j in robot.joints}
+        self._low = np.array([joints[n].min_rad for n in method.action_joints])
+        self._high = np.array([joints[n].max_rad for n in method.action_joints])
+        self._rest = np.array([joints[n].rest_rad for n in method.action_joints])
+        self.action_low_rad, self.action_high_rad = self._low, self._high
+        self.action_space = gym.spaces.Box(self._low.astype(np.float32), self._high.astype(np.float32))
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (self.builder.size,), np.float32)
+        self._twin = Twin(calibration)
+        self._episode: Episode | None = None
+        self._spine: SpineController = OffSpine()
+        self._held: HeldTargets | None = None
+        self._episode_seed = seed
+        self._steps = 0
+        self._xy = np.zeros(2)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        super().reset(seed=seed)
+        if seed is not None:
+            self._episode_seed = seed
+        if self._episode is not None:
+            self._episode.close()
+        method = self.method
+        spine_rest = float(self._rest[-1]) if "spine" in method.action_joints else 0.0
+        self._spine = HeldSpine(spine_rest) if method.action_joints == ("spine",) else self._fixed_spine()
+        self._held = (
+            None if method.action_joints == ("spine",) else HeldTargets(method.action_joints, self._rest.copy())
+        )
+        self._episode = Episode(
+            self.calibration, method, self._episode_seed, self._spine, override=self._held, twin=self._twin
+        )
+        self._episode_seed += 1
+        self._steps = 0
+        self.builder.reset()
+        self._xy = self._episode.torso_xy_m()
+        self.start_xy_m = self._xy.copy()
+        return self.builder.observe(self._episode.tick_input()), {}
+
+    def _fixed_spine(self) -> SpineController:
+        robot = self.calibration.robot
+        if self.method.spine == "sine":
+            return SineSpine(robot.sine_spine.amplitude_rad, robot.sine_spine.phase_lag)
+        return OffSpine()
+
+    def step(self, action: NDArray[np.float32]) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+        episode = self._episode
+        assert episode is not None, "call reset() first"  # gymnasium contract, not a config check
+        target = np.clip(np.asarray(action, dtype=np.float64), self._low, self._high)
+        if isinstance(self._spine, HeldSpine):
+            self._spine.value_rad = float(target[0])
+        elif self._held is not None:
+            self._held.value_rad = target
+        episode.run_ticks(self.decimation)
+        self._steps += 1
+        xy = episode.torso_xy_m()
+        normalised = (target - self._rest) / np.maximum(self._high - self._rest, self._rest - self._low)
+        reward = step_reward(self.weights, self._xy, xy, self.target_xy_m, normalised)
+        self._xy = xy
+        reached = self.stop_at_goal and episode.distance_to_target_m() <= GOAL_RADIUS_M
+        fell = episode.tilt_rad() > FALL_TILT_RAD
+        truncated = self._steps >= self.max_steps
+        info = {"x_m": float(xy[0]), "y_m": float(xy[1]), "reached": reached, "fell": fell}
+        return self.builder.observe(episode.tick_input()), reward, reached or fell, truncated, info
+
+    def close(self) -> None:
+        if self._episode is not None:
+            self._episode.close()
+            self._episode = None

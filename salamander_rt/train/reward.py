@@ -1,0 +1,59 @@
+"""The paper's reward, per policy step: ``R = w1·Δx + w2·Δd + w3·Δy + w4·C + H``.
+
+==========  =======  ======================================================================
+term        default  meaning (per policy step)
+==========  =======  ======================================================================
+``Δx``      w1 = 5   forward progress of the torso along the start heading (m)
+``Δd``      w2 = 150 decrease of the torso's distance to the target (m)
+``Δy``      w3 = 5   ``−|y − y_target|``: the torso's lateral deviation from the line to the target
+                     (m), *always ≤ 0* — a penalty on lateral drift. The paper names the term for
+                     stability without its sign or form. We first used the per-step change
+                     ``|y_prev| − |y|``; that is potential-based shaping, which leaves the optimal
+                     policy unchanged, and it did: 40 k steps gave 1.9 × speed but DY 0.125 m,
+                     0 % success (docs/results.md). Penalising the deviation itself, at the
+                     paper's weight, is what makes the policy hold the line
+``C``       w4 = 0.1 control cost ``−‖a‖²`` of the normalised action (each entry in −1…1)
+``H``       0        constant healthy reward per step (the paper does not give its value)
+==========  =======  ======================================================================
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    forward: float = 5.0
+    distance: float = 150.0
+    lateral: float = 5.0
+    control: float = 0.1
+    healthy: float = 0.0
+
+    def as_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+
+def step_reward(
+    weights: RewardWeights,
+    previous_xy_m: NDArray[np.float64],
+    xy_m: NDArray[np.float64],
+    target_xy_m: tuple[float, float],
+    action_normalised: NDArray[np.float64],
+) -> float:
+    """The reward of one policy step from the torso position before and after it."""
+    target = np.asarray(target_xy_m, dtype=np.float64)
+    dx = float(xy_m[0] - previous_xy_m[0])
+    dd = float(np.linalg.norm(target - previous_xy_m) - np.linalg.norm(target - xy_m))
+    dy = -float(abs(xy_m[1] - target[1]))
+    control = -float(np.dot(action_normalised, action_normalised))
+    return (
+        weights.forward * dx
+        + weights.distance * dd
+        + weights.lateral * dy
+        + weights.control * control
+        + weights.healthy
+    )

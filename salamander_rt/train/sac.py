@@ -1,0 +1,217 @@
+"""SAC training of the spine policy (and the pure-RL baselines) in the twin, then ONNX export.
+
+Defaults are the paper's SAC hyperparameters (``PAPER_SAC``: 8-joint for the spine-locked baselines,
+9-joint otherwise). Progress: a progress bar, a checkpoint every ``checkpoint_every`` steps, and a
+learning curve — every ``eval_every`` steps the deterministic policy walks 24 s from fixed seeds and
+its forward displacement is divided by the Hildebrand gait's on the same seeds.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from stable_baselines3 import SAC
+from stable_baselines3.common.callbacks import BaseCallback
+
+from salamander_rt.config import Calibration
+from salamander_rt.control.methods import Method, make_method
+from salamander_rt.control.observation import spec_hash
+from salamander_rt.control.spine import OffSpine
+from salamander_rt.eval.episode import Episode
+from salamander_rt.train.env import SalamanderEnv
+from salamander_rt.train.export import check_export, export_onnx
+from salamander_rt.train.reward import RewardWeights
+
+log = logging.getLogger(__name__)
+
+PAPER_SAC: dict[int, dict[str, float]] = {
+    8: {
+        "batch_size": 128,
+        "learning_starts": 5000,
+        "gamma": 0.958,
+        "learning_rate": 0.0007,
+        "ent_coef": 0.0815,
+        "tau": 0.006,
+    },
+    9: {
+        "batch_size": 128,
+        "learning_starts": 5000,
+        "gamma": 0.972,
+        "learning_rate": 0.0053,
+        "ent_coef": 0.04,
+        "tau": 0.016,
+    },
+}
+CURVE_SEEDS = (10_001, 10_002)
+CURVE_WALK_S = 24.0
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    method: str = "hybrid-policy"
+    joints: int = 9
+    steps: int = 60_000
+    seed: int = 0
+    policy_rate_hz: float = 25.0
+    episode_s: float = 40.0
+    net_arch: tuple[int, ...] = (256, 256)
+    weights: RewardWeights = field(default_factory=RewardWeights)
+    sac: dict[str, float] = field(default_factory=dict)
+    """Overrides of the paper's hyperparameters (keys of ``PAPER_SAC``)."""
+    eval_every: int = 5000
+    checkpoint_every: int = 20_000
+
+    def method_spec(self) -> Method:
+        return make_method(self.method, joints=self.joints)
+
+    def hyperparameters(self) -> dict[str, float]:
+        return {**PAPER_SAC[self.method_spec().joint_count], **self.sac}
+
+    def as_dict(self) -> dict[str, Any]:
+        out = asdict(self)
+        out["sac"] = self.hyperparameters()
+        return out
+
+
+def walk_displacement_m(calibration: Calibration, env: SalamanderEnv, model: SAC | None, seed: int) -> float:
+    """Forward displacement over a 24 s walk from ``seed``: the model's, or the Hildebrand gait's."""
+    steps = round(CURVE_WALK_S / (env.decimation * calibration.robot.control_period_s))
+    if model is None:
+        episode = Episode(calibration, make_method("hildebrand"), seed, OffSpine())
+        start = episode.torso_xy_m()
+        episode.run_ticks(steps * env.decimation)
+        moved = float(episode.torso_xy_m()[0] - start[0])
+        episode.close()
+        return moved
+    obs, _ = env.reset(seed=seed)
+    for _ in range(steps):
+        action, _ = model.predict(obs, deterministic=True)
+        obs, _, terminated, _, info = env.step(action)
+        if terminated:
+            break
+    return float(info["x_m"] - env.start_xy_m[0])
+
+
+class CurveCallback(BaseCallback):
+    """Learning curve, checkpoints; the curve goes to ``<out>.curve.csv``."""
+
+    def __init__(self, config: TrainConfig, calibration: Calibration, out: Path, baseline_m: float) -> None:
+        super().__init__()
+        self.config = config
+        self.calibration = calibration
+        self.out = out
+        self.baseline_m = baseline_m
+        self.start = time.perf_counter()
+        self.rows: list[dict[str, float]] = []
+        self.eval_env = SalamanderEnv(
+            calibration, config.method_spec(), policy_rate_hz=config.policy_rate_hz, stop_at_goal=False
+        )
+
+    def _on_step(self) -> bool:
+        steps = self.num_timesteps
+        if steps % self.config.eval_every == 0:
+            moved = [walk_displacement_m(self.calibration, self.eval_env, self.model, s) for s in CURVE_SEEDS]  # type: ignore[arg-type]
+            ratio = float(np.mean(moved)) / self.baseline_m
+            row = {
+                "steps": steps,
+                "wall_s": time.perf_counter() - self.start,
+                "displacement_m": float(np.mean(moved)),
+                "ratio": ratio,
+            }
+            self.rows.append(row)
+            log.info(
+                "step %d (%.0f s): 24 s displacement %.3f m = %.2f × Hildebrand",
+                steps,
+                row["wall_s"],
+                row["displacement_m"],
+                ratio,
+            )
+            write_curve(self.out, self.rows)
+        if steps % self.config.checkpoint_every == 0:
+            self.model.save(self.out.with_suffix(f".step{steps}.zip"))
+        return True
+
+
+def write_curve(out: Path, rows: list[dict[str, float]]) -> None:
+    with out.with_suffix(".curve.csv").open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=["steps", "wall_s", "displacement_m", "ratio"])
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+@dataclass
+class TrainResult:
+    out: Path
+    wall_s: float
+    export_error_rad: float
+    curve: list[dict[str, float]]
+    baseline_m: float
+
+
+def train(calibration: Calibration, config: TrainConfig, out: Path, *, progress: bool = True) -> TrainResult:
+    """Train with SAC, export ``out`` (ONNX + metadata), check the export; returns the curve."""
+    torch.set_num_threads(1)
+    method = config.method_spec()
+    env = SalamanderEnv(
+        calibration,
+        method,
+        policy_rate_hz=config.policy_rate_hz,
+        episode_s=config.episode_s,
+        weights=config.weights,
+        seed=config.seed * 1_000_000,
+    )
+    hp = config.hyperparameters()
+    model = SAC(
+        "MlpPolicy",
+        env,
+        batch_size=int(hp["batch_size"]),
+        learning_starts=int(hp["learning_starts"]),
+        gamma=hp["gamma"],
+        learning_rate=hp["learning_rate"],
+        ent_coef=hp["ent_coef"],
+        tau=hp["tau"],
+        buffer_size=max(config.steps, 1000),
+        policy_kwargs={"net_arch": list(config.net_arch)},
+        seed=config.seed,
+        device="cpu",
+        verbose=0,
+    )
+    baseline = float(np.mean([walk_displacement_m(calibration, env, None, s) for s in CURVE_SEEDS]))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    callback = CurveCallback(config, calibration, out, baseline)
+    start = time.perf_counter()
+    model.learn(total_timesteps=config.steps, callback=callback, progress_bar=progress)
+    wall_s = time.perf_counter() - start
+    metadata: dict[str, object] = {
+        "spec_hash": spec_hash(calibration.robot.joint_names),
+        "action_joints": list(method.action_joints),
+        "action_low": env.action_low_rad.tolist(),
+        "action_high": env.action_high_rad.tolist(),
+        "policy_rate_hz": config.policy_rate_hz,
+        "method": method.name,
+        "joints": method.joint_count,
+        "force_range_nm": method.force_range_nm,
+        "seed": config.seed,
+        "steps": config.steps,
+        "wall_time_s": round(wall_s, 1),
+        "training_config": config.as_dict(),
+        "learning_curve": callback.rows,
+        "evaluation": {},
+    }
+    export_onnx(model, out, metadata)
+    probe = np.stack([env.observation_space.sample() * 0.5 for _ in range(64)] + [env.reset(seed=1)[0]]).astype(
+        np.float32
+    )
+    error = check_export(model, out, probe)
+    model.save(out.with_suffix(".zip"))
+    out.with_suffix(".train.json").write_text(json.dumps({**metadata, "export_error_rad": error}, indent=2))
+    env.close()
+    return TrainResult(out, wall_s, error, callback.rows, baseline)
