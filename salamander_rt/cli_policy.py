@@ -6,11 +6,16 @@ import argparse
 import json
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from salamander_rt.cli_common import positive_float
 from salamander_rt.config import load_calibration
 from salamander_rt.control.methods import METHODS
 from salamander_rt.errors import SalamanderError
+
+if TYPE_CHECKING:
+    from salamander_rt.eval.harness import EvalSpec
+    from salamander_rt.eval.report import MethodSummary
 
 
 def _missing_train_extra(exc: ImportError) -> SalamanderError:
@@ -36,6 +41,20 @@ def add_policy_commands(sub: argparse._SubParsersAction) -> dict[str, Callable[[
     train.add_argument("--config", type=Path, default=None, metavar="PATH")
     train.add_argument("--eval-every", type=int, default=5000, metavar="N", help="learning-curve point every N steps")
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
+    train.add_argument(
+        "--validation-episodes",
+        type=int,
+        default=8,
+        metavar="N",
+        help="walks to the goal per learning-curve point, for the success rate that picks the exported policy",
+    )
+    train.add_argument(
+        "--reward",
+        action="append",
+        default=[],
+        metavar="TERM=WEIGHT",
+        help="override a reward weight: forward, distance, lateral, control, healthy (docs/policy.md)",
+    )
     ev = sub.add_parser("eval", help="the paper's evaluation: MDB, DY, ATB, success, 24 s displacement")
     ev.add_argument(
         "--method",
@@ -58,14 +77,19 @@ def add_policy_commands(sub: argparse._SubParsersAction) -> dict[str, Callable[[
     ev.add_argument("--out", type=Path, required=True, metavar="DIR")
     ev.add_argument("--config", type=Path, default=None, metavar="PATH")
     ev.add_argument("--no-progress", action="store_true")
+    ev.add_argument(
+        "--stamp-policy",
+        action="store_true",
+        help="write each policy's results into its ONNX metadata ('evaluation', keyed by terrain)",
+    )
     return {"train": cmd_train, "eval": cmd_eval}
 
 
-def parse_eval_specs(methods: str, policies: list[str]) -> tuple[object, ...]:
+def parse_eval_specs(methods: str, policies: list[str]) -> tuple[EvalSpec, ...]:
     """``EvalSpec`` per method; a bare ``--policy FILE`` belongs to the one policy method listed."""
     from salamander_rt.control.methods import POLICY_METHODS
     from salamander_rt.errors import ConfigError
-    from salamander_rt.eval.harness import EvalSpec
+    from salamander_rt.eval.harness import EvalSpec as Spec
 
     names = [m.strip() for m in methods.split(",") if m.strip()]
     for name in names:
@@ -89,7 +113,7 @@ def parse_eval_specs(methods: str, policies: list[str]) -> tuple[object, ...]:
     for name in names:
         if name in ("rl", "rl-star") and name not in files:
             raise ConfigError("--policy", "(none)", f"method {name} needs its policy: --policy {name}=FILE.onnx")
-    return tuple(EvalSpec(n, files.get(n)) for n in names)
+    return tuple(Spec(n, files.get(n)) for n in names)
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
@@ -105,7 +129,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     print(f"evaluating {args.method} on {args.terrain} ground: {args.seeds} seeds × {args.episodes} episodes ...")
     results = list(
         evaluate(
-            specs,  # type: ignore[arg-type]
+            specs,
             episodes=args.episodes,
             seeds=args.seeds,
             terrain=args.terrain,
@@ -118,6 +142,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
     command = "salamander-rt " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     summaries = write_outputs(results, args.out, title=f"Evaluation on {args.terrain} ground", command=command)
     print(markdown_table(summaries))
+    if args.stamp_policy:
+        stamp_policies(specs, summaries, args.terrain, command)
     print(f"wrote {args.out}/results.md, results.csv, episodes.csv, displacement.png, trajectories.png")
     return 0
 
@@ -130,8 +156,16 @@ def cmd_train(args: argparse.Namespace) -> int:
     if args.steps < 1:
         raise SalamanderError(f"--steps {args.steps}: must be at least 1")
     calibration = load_calibration(args.config)
+    from salamander_rt.train.reward import parse_weights
+
     config = TrainConfig(
-        method=args.method, joints=args.joints, steps=args.steps, seed=args.seed, eval_every=args.eval_every
+        weights=parse_weights(args.reward),
+        method=args.method,
+        joints=args.joints,
+        steps=args.steps,
+        seed=args.seed,
+        eval_every=args.eval_every,
+        validation_episodes=args.validation_episodes,
     )
     print(
         f"training {args.method} ({config.method_spec().joint_count}-joint) for {args.steps} steps, "
@@ -156,3 +190,29 @@ def cmd_train(args: argparse.Namespace) -> int:
     )
     print(f"learning curve: {args.out.with_suffix('.curve.png')}")
     return 0
+
+
+def stamp_policies(specs: tuple[EvalSpec, ...], summaries: list[MethodSummary], terrain: str, command: str) -> None:
+    """Record the harness's figures in each evaluated policy's metadata (the model card's numbers)."""
+    from salamander_rt.control.policy import DEFAULT_POLICY, OnnxPolicy
+    from salamander_rt.eval.report import FIGURES
+
+    try:
+        from salamander_rt.train.export import update_metadata
+    except ImportError as exc:
+        raise _missing_train_extra(exc) from exc
+    calibration = load_calibration()
+    by_method = {s.method: s for s in summaries}
+    for spec in specs:
+        path = spec.policy or DEFAULT_POLICY
+        summary = by_method.get(spec.method)
+        if spec.method not in ("hybrid-policy", "rl", "rl-star") or summary is None:
+            continue
+        evaluation = dict(OnnxPolicy(path, calibration.robot, (2.0, 0.0)).metadata.get("evaluation") or {})  # type: ignore[call-overload]
+        evaluation[terrain] = {
+            "command": command,
+            "episodes": summary.episodes,
+            **{f: {"mean": summary.mean(f), "std": summary.std(f)} for f in FIGURES},
+        }
+        update_metadata(path, "evaluation", evaluation)
+        print(f"recorded the {terrain} results in {path}")

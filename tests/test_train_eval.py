@@ -32,7 +32,19 @@ def trained(tmp_path_factory: pytest.TempPathFactory) -> Path:
     pytest.importorskip("stable_baselines3")
     out = tmp_path_factory.mktemp("train") / "tiny.onnx"
     done = _cli(
-        "train", "spine", "--steps", "400", "--seed", "3", "--eval-every", "200", "--out", str(out), "--no-progress"
+        "train",
+        "spine",
+        "--steps",
+        "400",
+        "--seed",
+        "3",
+        "--eval-every",
+        "200",
+        "--validation-episodes",
+        "1",
+        "--out",
+        str(out),
+        "--no-progress",
     )
     assert done.returncode == 0, done.stderr
     return out
@@ -48,6 +60,7 @@ def test_training_exports_a_checked_onnx_with_its_provenance(trained: Path) -> N
     assert record["export_error_rad"] <= 1e-5
     rows = list(csv.DictReader(trained.with_suffix(".curve.csv").open()))
     assert [int(r["steps"]) for r in rows] == [200, 400]
+    assert {"ratio", "success"} <= set(rows[0]) and meta["selected_step"] in (200, 400)
     assert trained.with_suffix(".curve.png").stat().st_size > 10_000
 
 
@@ -128,3 +141,16 @@ def test_run_on_rough_terrain_is_slower_than_on_flat() -> None:
         for p in (flat, hard)
     ]
     assert distance[1] < distance[0]
+
+
+def test_eval_stamps_its_results_into_the_policy(trained: Path, tmp_path: Path) -> None:
+    policy = tmp_path / "p.onnx"
+    policy.write_bytes(trained.read_bytes())
+    done = _cli(
+        "eval", "--method", "hybrid-policy", "--policy", str(policy), "--episodes", "1", "--seeds", "1",
+        "--budget", "3", "--out", str(tmp_path / "e"), "--no-progress", "--stamp-policy",
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    evaluation = OnnxPolicy(policy, CAL.robot, (2.0, 0.0)).metadata["evaluation"]
+    flat = evaluation["flat"]  # type: ignore[index]
+    assert flat["episodes"] == 1 and "displacement_24s_m" in flat and "--stamp-policy" in flat["command"]

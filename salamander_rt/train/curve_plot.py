@@ -14,6 +14,15 @@ def plot_curve(rows: list[dict[str, float]], path: Path, *, title: str, goal_rat
     fig, ax = plt.subplots(figsize=(7, 4))
     minutes = [r["wall_s"] / 60.0 for r in rows]
     ax.plot(minutes, [r["ratio"] for r in rows], marker="o", label="policy / Hildebrand (24 s displacement)")
+    if rows and "success" in rows[0]:
+        ax.plot(
+            minutes,
+            [r["success"] * 2.5 for r in rows],
+            marker="s",
+            color="tab:green",
+            alpha=0.6,
+            label="validation success (× 2.5: 1.0 = 40 %, 2.5 = 100 %)",
+        )
     ax.axhline(goal_ratio, color="tab:red", linestyle="--", label=f"{goal_ratio:g}× goal")
     ax.axhline(1.0, color="grey", linewidth=0.8)
     ax.set_xlabel("training wall time (min, this machine)")

@@ -67,6 +67,19 @@ def write_metadata(path: Path, metadata: dict[str, object]) -> None:
     onnx.save(proto, str(path))
 
 
+def update_metadata(path: Path, key: str, value: object) -> None:
+    """Set one metadata entry (JSON) of an exported policy, keeping the others."""
+    proto = onnx.load(str(path))
+    for entry in proto.metadata_props:
+        if entry.key == metadata_key(key):
+            entry.value = json.dumps(value)
+            break
+    else:
+        entry = proto.metadata_props.add()
+        entry.key, entry.value = metadata_key(key), json.dumps(value)
+    onnx.save(proto, str(path))
+
+
 def check_export(model: Any, path: Path, observations: NDArray[np.float32]) -> float:
     """Largest |ONNX − SB3 deterministic| action over ``observations``; raises past the tolerance."""
     import onnxruntime as ort

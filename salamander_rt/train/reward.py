@@ -37,6 +37,22 @@ class RewardWeights:
         return asdict(self)
 
 
+def parse_weights(overrides: list[str]) -> RewardWeights:
+    """``["lateral=20", ...]`` over the defaults; an unknown term or a non-number names the fix."""
+    from salamander_rt.errors import ConfigError
+
+    values = RewardWeights().as_dict()
+    for entry in overrides:
+        term, sep, text = entry.partition("=")
+        if not sep or term not in values:
+            raise ConfigError("--reward", entry, f"expected TERM=WEIGHT with TERM one of {', '.join(values)}")
+        try:
+            values[term] = float(text)
+        except ValueError:
+            raise ConfigError("--reward", entry, "the weight must be a number") from None
+    return RewardWeights(**values)
+
+
 def step_reward(
     weights: RewardWeights,
     previous_xy_m: NDArray[np.float64],

@@ -3,7 +3,10 @@
 Defaults are the paper's SAC hyperparameters (``PAPER_SAC``: 8-joint for the spine-locked baselines,
 9-joint otherwise). Progress: a progress bar, a checkpoint every ``checkpoint_every`` steps, and a
 learning curve — every ``eval_every`` steps the deterministic policy walks 24 s from fixed seeds and
-its forward displacement is divided by the Hildebrand gait's on the same seeds.
+its forward displacement is divided by the Hildebrand gait's on the same seeds, and it walks to the
+goal from ``validation_episodes`` seeds from 20001 on (never used by the evaluation harness) for a success rate.
+The exported policy is the best of these points — highest validation success, then displacement —
+not necessarily the last (SAC's policy keeps moving; the last point can be a worse one).
 """
 
 from __future__ import annotations
@@ -52,6 +55,8 @@ PAPER_SAC: dict[int, dict[str, float]] = {
 }
 CURVE_SEEDS = (10_001, 10_002)
 CURVE_WALK_S = 24.0
+VALIDATION_SEED_BASE = 20_001
+VALIDATION_BUDGET_S = 60.0
 
 
 @dataclass(frozen=True)
@@ -67,6 +72,7 @@ class TrainConfig:
     sac: dict[str, float] = field(default_factory=dict)
     """Overrides of the paper's hyperparameters (keys of ``PAPER_SAC``)."""
     eval_every: int = 5000
+    validation_episodes: int = 8
     checkpoint_every: int = 20_000
 
     def method_spec(self) -> Method:
@@ -100,8 +106,28 @@ def walk_displacement_m(calibration: Calibration, env: SalamanderEnv, model: SAC
     return float(info["x_m"] - env.start_xy_m[0])
 
 
+def validation_success(env: SalamanderEnv, model: SAC, seeds: tuple[int, ...]) -> float:
+    """Share of goal-terminated walks from ``seeds`` that succeed (goal reached, DY ≤ 0.05 m, no fall)."""
+    from salamander_rt.eval.metrics import SUCCESS_DY_M
+
+    wins = 0
+    if not seeds:
+        return 0.0
+    for seed in seeds:
+        obs, _ = env.reset(seed=seed)
+        y0, dy, info = float(env.start_xy_m[1]), 0.0, {"reached": False, "fell": False}
+        for _ in range(env.max_steps):
+            action, _ = model.predict(obs, deterministic=True)
+            obs, _, terminated, truncated, info = env.step(action)
+            dy = max(dy, abs(info["y_m"] - y0))
+            if terminated or truncated:
+                break
+        wins += bool(info["reached"]) and not info["fell"] and dy <= SUCCESS_DY_M
+    return wins / len(seeds)
+
+
 class CurveCallback(BaseCallback):
-    """Learning curve, checkpoints; the curve goes to ``<out>.curve.csv``."""
+    """Learning curve, checkpoints, best-point selection; the curve goes to ``<out>.curve.csv``."""
 
     def __init__(self, config: TrainConfig, calibration: Calibration, out: Path, baseline_m: float) -> None:
         super().__init__()
@@ -114,25 +140,37 @@ class CurveCallback(BaseCallback):
         self.eval_env = SalamanderEnv(
             calibration, config.method_spec(), policy_rate_hz=config.policy_rate_hz, stop_at_goal=False
         )
+        self.goal_env = SalamanderEnv(
+            calibration, config.method_spec(), policy_rate_hz=config.policy_rate_hz, episode_s=VALIDATION_BUDGET_S
+        )
+        self.best: tuple[float, float] | None = None
+        self.best_step = 0
 
     def _on_step(self) -> bool:
         steps = self.num_timesteps
         if steps % self.config.eval_every == 0:
             moved = [walk_displacement_m(self.calibration, self.eval_env, self.model, s) for s in CURVE_SEEDS]  # type: ignore[arg-type]
             ratio = float(np.mean(moved)) / self.baseline_m
+            seeds = tuple(range(VALIDATION_SEED_BASE, VALIDATION_SEED_BASE + self.config.validation_episodes))
+            success = validation_success(self.goal_env, self.model, seeds)  # type: ignore[arg-type]
             row = {
                 "steps": steps,
                 "wall_s": time.perf_counter() - self.start,
                 "displacement_m": float(np.mean(moved)),
                 "ratio": ratio,
+                "success": success,
             }
             self.rows.append(row)
+            if self.best is None or (success, ratio) > self.best:
+                self.best, self.best_step = (success, ratio), steps
+                self.model.save(self.out.with_suffix(".best.zip"))
             log.info(
-                "step %d (%.0f s): 24 s displacement %.3f m = %.2f × Hildebrand",
+                "step %d (%.0f s): 24 s displacement %.3f m = %.2f × Hildebrand, validation success %.0f %%",
                 steps,
                 row["wall_s"],
                 row["displacement_m"],
                 ratio,
+                100 * success,
             )
             write_curve(self.out, self.rows)
         if steps % self.config.checkpoint_every == 0:
@@ -142,7 +180,7 @@ class CurveCallback(BaseCallback):
 
 def write_curve(out: Path, rows: list[dict[str, float]]) -> None:
     with out.with_suffix(".curve.csv").open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=["steps", "wall_s", "displacement_m", "ratio"])
+        writer = csv.DictWriter(f, fieldnames=["steps", "wall_s", "displacement_m", "ratio", "success"])
         writer.writeheader()
         writer.writerows(rows)
 
@@ -190,6 +228,8 @@ def train(calibration: Calibration, config: TrainConfig, out: Path, *, progress:
     start = time.perf_counter()
     model.learn(total_timesteps=config.steps, callback=callback, progress_bar=progress)
     wall_s = time.perf_counter() - start
+    if callback.best is not None:
+        model = SAC.load(out.with_suffix(".best.zip"), env=env, device="cpu")
     metadata: dict[str, object] = {
         "spec_hash": spec_hash(calibration.robot.joint_names),
         "action_joints": list(method.action_joints),
@@ -204,6 +244,7 @@ def train(calibration: Calibration, config: TrainConfig, out: Path, *, progress:
         "wall_time_s": round(wall_s, 1),
         "training_config": config.as_dict(),
         "learning_curve": callback.rows,
+        "selected_step": callback.best_step if callback.best is not None else config.steps,
         "evaluation": {},
     }
     export_onnx(model, out, metadata)
