@@ -1,5 +1,5 @@
-"""``salamander-rt`` command line: the parser and the dispatch; the commands live in ``cli_run`` and
-``cli_hw``. The ``cli*`` modules are the only ones that print."""
+"""``salamander-rt`` command line: the parser and the dispatch; the commands live in ``cli_run``,
+``cli_hw`` and ``cli_viz``. The ``cli*`` modules are the only ones that print."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ from salamander_rt import __version__
 from salamander_rt.cli_common import positive_float
 from salamander_rt.cli_hw import cmd_emulate, cmd_pose, cmd_scan, cmd_servo
 from salamander_rt.cli_run import cmd_log, cmd_run
+from salamander_rt.cli_viz import add_rerun_option, add_viz_parsers, cmd_compare, cmd_replay
 from salamander_rt.errors import SalamanderError
 
 log = logging.getLogger("salamander_rt")
@@ -74,6 +75,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="FRACTION",
         help="cap every servo's torque limit (first motion)",
     )
+    add_rerun_option(run)
 
     servo = sub.add_parser("servo", help="provision or inspect single servos")
     servo_sub = servo.add_subparsers(dest="servo_command", required=True)
@@ -160,6 +162,7 @@ def build_parser() -> argparse.ArgumentParser:
     emulate.add_argument(
         "--journal", type=Path, default=None, metavar="PATH", help="write what the servos saw as JSON at exit"
     )
+    add_viz_parsers(sub)
     return parser
 
 
@@ -170,6 +173,8 @@ COMMANDS = {
     "log": cmd_log,
     "servo": cmd_servo,
     "pose": cmd_pose,
+    "replay": cmd_replay,
+    "compare": cmd_compare,
 }
 
 

@@ -7,6 +7,7 @@ import json
 from typing import TYPE_CHECKING
 
 from salamander_rt.cli_common import host_port, with_torque_limit
+from salamander_rt.cli_viz import fan_out, start_live_view
 from salamander_rt.config import Calibration, load_calibration
 from salamander_rt.errors import SalamanderError
 from salamander_rt.realtime import use_realtime_priority
@@ -59,6 +60,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"logging to {path}")
         if mocap is not None:
             mocap.events = recorder.event
+    viewer = start_live_view(args.rerun, calibration, lossless=isinstance(clock, SimClock)) if args.rerun else None
+    sinks = [s for s in (recorder, viewer) if s is not None]
+    observers = [s.put for s in sinks]
+    events = fan_out([s.event for s in sinks]) if sinks else None
     print(f"walking {args.duration:g} s on {args.backend} (spine {args.spine}{pacing}) ...", flush=True)
     if args.realtime_priority:
         use_realtime_priority(args.realtime_priority, "control loop")  # this thread only: set after the others
@@ -67,7 +72,6 @@ def cmd_run(args: argparse.Namespace) -> int:
         if args.dry_run:
             from salamander_rt.eval.bringup import dry_run
 
-            observers = [recorder.put] if recorder else []
             ticks = dry_run(backend, calibration.robot, clock, args.duration, observers=observers, mocap=mocap)
             outcome = "completed"
             print(
@@ -81,8 +85,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             spine,
             args.duration,
             clock=clock,
-            observers=[recorder.put] if recorder else [],
-            events=recorder.event if recorder else None,
+            observers=observers,
+            events=events,
             mocap=mocap,
         )
         outcome = "completed"
@@ -95,6 +99,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             mocap.close()
         if recorder is not None:
             recorder.close({"outcome": outcome})
+        if viewer is not None:
+            viewer.close()
     print_result(result.as_dict())
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

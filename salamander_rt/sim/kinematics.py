@@ -64,3 +64,21 @@ class Kinematics:
                 Frame(self.body_name(parent), self.body_name(body), tuple(offset.tolist()), tuple(relative.tolist()))  # type: ignore[arg-type]
             )
         return out
+
+    def world_poses(
+        self, joint_rad: NDArray[np.float64], torso_m: NDArray[np.float64], torso_wxyz: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """World position (N, B, 3) m and quaternion (N, B, 4) (w, x, y, z) of every body in
+        :attr:`bodies` order, for N samples of joint angles (N, J), torso position (N, 3) and
+        orientation (N, 4)."""
+        n, bodies = len(joint_rad), self.model.nbody - 1
+        position, quaternion = np.empty((n, bodies, 3)), np.empty((n, bodies, 4))
+        d = self.data
+        for i in range(n):
+            d.qpos[self._root : self._root + 3] = torso_m[i]
+            d.qpos[self._root + 3 : self._root + 7] = torso_wxyz[i]
+            d.qpos[self._qpos] = joint_rad[i]
+            mujoco.mj_kinematics(self.model, d)
+            position[i] = d.xpos[1:]
+            quaternion[i] = d.xquat[1:]
+        return position, quaternion

@@ -1,0 +1,239 @@
+"""A run's MCAP read back into a :class:`~salamander_rt.record.series.RunSeries` — fast.
+
+A 10-minute 100 Hz log holds ~240k messages on the topics used here; decoding each with a generic
+ROS 2 decoder would take longer than the replay budget (``bench/replay_speed.py``). Messages of one
+topic that have the same length have the same layout (same joint names, same frame id), so the
+first one is decoded field by field to find where the ``float64`` arrays sit and the rest are read
+as one strided ``numpy`` view. A topic whose messages vary in length falls back to the field-by-field
+decoder (:class:`CdrReader`, the inverse of :mod:`salamander_rt.record.cdr`). ``/tf`` is not read:
+the viewers recompute the body frames from the joints and the torso pose.
+
+Works on unfinished files too (a streaming read up to the last complete chunk).
+"""
+
+from __future__ import annotations
+
+import struct
+from collections import defaultdict
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from mcap.reader import NonSeekingReader
+from numpy.typing import NDArray
+
+from salamander_rt.config import LEGS
+from salamander_rt.errors import SalamanderError
+from salamander_rt.record.series import RunSeries
+
+TOPICS = ("/joint_states", "/joint_commands", "/gait", "/diagnostics", "/events", "/robot_description")
+
+
+class CdrReader:
+    """Field-by-field XCDR1 little-endian decoding, alignment relative to the payload start."""
+
+    def __init__(self, data: bytes) -> None:
+        self.data = data
+        self.pos = 4  # encapsulation header
+
+    def _align(self, size: int) -> None:
+        self.pos += (-(self.pos - 4)) % size
+
+    def u8(self) -> int:
+        value = self.data[self.pos]
+        self.pos += 1
+        return value
+
+    def u32(self) -> int:
+        self._align(4)
+        (value,) = struct.unpack_from("<I", self.data, self.pos)
+        self.pos += 4
+        return int(value)
+
+    def time_ns(self) -> int:
+        self._align(4)
+        sec, nsec = struct.unpack_from("<iI", self.data, self.pos)
+        self.pos += 8
+        return int(sec) * 1_000_000_000 + int(nsec)
+
+    def f64(self, count: int = 1) -> tuple[float, ...]:
+        self._align(8)
+        values = struct.unpack_from(f"<{count}d", self.data, self.pos)
+        self.pos += 8 * count
+        return tuple(float(v) for v in values)
+
+    def string(self) -> str:
+        size = self.u32()
+        text = self.data[self.pos : self.pos + size - 1].decode()
+        self.pos += size
+        return text
+
+    def strings(self) -> list[str]:
+        return [self.string() for _ in range(self.u32())]
+
+    def f64_seq(self) -> tuple[int, int]:
+        """(offset, count) of a float64 sequence, skipped over."""
+        count = self.u32()
+        if count:
+            self._align(8)
+        offset = self.pos
+        self.pos += 8 * count
+        return offset, count
+
+    def bools(self) -> list[bool]:
+        count = self.u32()
+        values = [b != 0 for b in self.data[self.pos : self.pos + count]]
+        self.pos += count
+        return values
+
+
+def _joint_state_layout(data: bytes) -> tuple[list[str], list[tuple[int, int]]]:
+    r = CdrReader(data)
+    r.time_ns()
+    r.string()
+    names = r.strings()
+    return names, [r.f64_seq() for _ in range(3)]
+
+
+def _pose_layout(data: bytes) -> tuple[int, int]:
+    r = CdrReader(data)
+    r.time_ns()
+    r.string()
+    r._align(8)
+    return r.pos, 7
+
+
+def _arrays(datas: list[bytes], fields: list[tuple[int, int]]) -> list[NDArray[np.float64]]:
+    """Each (offset, count) field of every message, stacked (N, count); messages laid out like the first."""
+    n = len(datas)
+    if n == 0:
+        return [np.zeros((0, c)) for _, c in fields]
+    size = len(datas[0])
+    if any(len(d) != size for d in datas):
+        return [np.array([np.frombuffer(d, "<f8", c, o) for d in datas]).reshape(n, c) for o, c in fields]
+    rows = np.frombuffer(b"".join(datas), dtype=np.uint8).reshape(n, size)
+    return [
+        np.ascontiguousarray(rows[:, o : o + 8 * c]).view("<f8").reshape(n, c).astype(np.float64) for o, c in fields
+    ]
+
+
+@dataclass
+class RawLog:
+    """Messages per topic in log-time order: (log time ns, payload)."""
+
+    messages: dict[str, list[tuple[int, bytes]]]
+    metadata: dict[str, dict[str, str]]
+
+
+def read_raw(path: Path) -> RawLog:
+    if not path.is_file():
+        raise SalamanderError(f"{path}: no such file; give the run's .mcap (see `salamander-rt log info`)")
+    messages: dict[str, list[tuple[int, bytes]]] = defaultdict(list)
+    metadata: dict[str, dict[str, str]] = {}
+    with path.open("rb") as f:
+        reader = NonSeekingReader(f)
+        try:
+            for _, channel, message in reader.iter_messages(log_time_order=False):
+                topic = channel.topic
+                if topic in TOPICS or topic.startswith("/mocap/"):
+                    messages[topic].append((message.log_time, message.data))
+        except Exception:  # an unfinished file: everything up to the last complete chunk
+            pass
+    with path.open("rb") as f:
+        try:
+            for record in NonSeekingReader(f).iter_metadata():
+                metadata[record.name] = dict(record.metadata)
+        except Exception:
+            pass
+    for items in messages.values():
+        items.sort(key=lambda item: item[0])
+    if not messages.get("/joint_states"):
+        raise SalamanderError(f"{path}: no /joint_states messages; is this a salamander-rt run log?")
+    return RawLog(dict(messages), metadata)
+
+
+def _times(items: list[tuple[int, bytes]], origin_ns: int) -> NDArray[np.float64]:
+    return (np.fromiter((t for t, _ in items), dtype=np.int64, count=len(items)) - origin_ns) / 1e9
+
+
+def series_from_raw(raw: RawLog) -> RunSeries:
+    """Joints, commands and gait aligned per tick (the recorder writes all three for every tick)."""
+    states = raw.messages["/joint_states"]
+    origin = states[0][0]
+    names, fields = _joint_state_layout(states[0][1])
+    position, velocity, effort = _arrays([d for _, d in states], fields)
+    commands = raw.messages.get("/joint_commands", [])
+    n = min(len(states), len(commands)) if commands else len(states)
+    command = position.copy()
+    if commands:
+        _, cfields = _joint_state_layout(commands[0][1])
+        command[:n] = _arrays([d for _, d in commands[:n]], cfields[:1])[0]
+    phase, stance, run_phase = np.zeros(n), np.ones((n, len(LEGS)), dtype=bool), np.full(n, "walk", dtype="<U8")
+    legs: tuple[str, ...] = LEGS
+    for i, (_, data) in enumerate(raw.messages.get("/gait", [])[:n]):
+        r = CdrReader(data)
+        r.time_ns()
+        r.string()
+        run_phase[i] = r.string()
+        (phase[i],) = r.f64()
+        legs = tuple(r.strings())
+        stance[i] = r.bools()
+    series = RunSeries(
+        tuple(names),
+        _times(states[:n], origin),
+        position[:n],
+        velocity[:n] if velocity.shape[1] else np.zeros_like(position[:n]),
+        effort[:n] if effort.shape[1] else np.zeros_like(position[:n]),
+        command[:n],
+        phase,
+        stance,
+        run_phase,
+        legs=legs,
+    )
+    mocap = sorted(topic for topic in raw.messages if topic.startswith("/mocap/"))
+    if mocap:
+        poses = raw.messages[mocap[0]]
+        [pose] = _arrays([d for _, d in poses], [_pose_layout(poses[0][1])])
+        series.torso_time_s = _times(poses, origin)
+        series.torso_m = pose[:, :3]
+        series.torso_wxyz = pose[:, [6, 3, 4, 5]]  # ROS (x, y, z, w) → (w, x, y, z)
+    _read_diagnostics(raw.messages.get("/diagnostics", []), origin, series)
+    for t, data in raw.messages.get("/events", []):
+        r = CdrReader(data)
+        r.time_ns()
+        level = r.u8()
+        r.string()
+        series.events.append(((t - origin) / 1e9, level, r.string()))
+    return series
+
+
+def _read_diagnostics(items: list[tuple[int, bytes]], origin_ns: int, series: RunSeries) -> None:
+    times, lateness, overruns = [], [], []
+    for t, data in items:
+        r = CdrReader(data)
+        r.time_ns()
+        r.string()
+        for _ in range(r.u32()):
+            r.u8()
+            name = r.string()
+            r.string()
+            r.string()
+            values = {r.string(): r.string() for _ in range(r.u32())}
+            if name == "loop":
+                times.append((t - origin_ns) / 1e9)
+                lateness.append(float(values.get("lateness_max_us", "nan")))
+                overruns.append(float(values.get("overruns", "nan")))
+    series.timing_time_s = np.asarray(times, dtype=np.float64)
+    series.lateness_us = np.asarray(lateness, dtype=np.float64)
+    series.overruns = np.asarray(overruns, dtype=np.float64)
+
+
+def read_series(path: Path) -> tuple[RunSeries, RawLog]:
+    """The run in ``path`` as arrays, and the raw messages (for the URDF, the metadata)."""
+    raw = read_raw(path)
+    return series_from_raw(raw), raw
+
+
+def robot_description(raw: RawLog) -> str | None:
+    items = raw.messages.get("/robot_description")
+    return CdrReader(items[0][1]).string() if items else None

@@ -1,0 +1,80 @@
+"""Default layouts: the run view (live and replay) and the sim-vs-real overlay (compare).
+
+Entity paths are those of :mod:`salamander_rt.viz.builder`.
+"""
+
+from __future__ import annotations
+
+import rerun.blueprint as rrb
+
+from salamander_rt.viz.builder import REAL, SIM
+
+
+def _robot_view(sources: tuple[str, ...], name: str) -> rrb.Spatial3DView:
+    contents = ["/world/**"] + [f"/{s}/robot/**" for s in sources] + [f"/{s}/torso/path" for s in sources]
+    return rrb.Spatial3DView(
+        name=name,
+        origin="/world",
+        contents=contents,
+        eye_controls=rrb.EyeControls3D(position=(-0.45, -0.6, 0.35), look_target=(0.15, 0.0, 0.03)),
+    )
+
+
+def _joint_grid(joint_names: tuple[str, ...], sources: tuple[str, ...], kinds: tuple[str, ...]) -> rrb.Grid:
+    views = [
+        rrb.TimeSeriesView(
+            name=joint,
+            contents=[f"/{s}/joints/{joint}/{k}" for s in sources for k in kinds if not (s == SIM and k == "command")],
+            plot_legend=rrb.PlotLegend(visible=False),
+        )
+        for joint in joint_names
+    ]
+    return rrb.Grid(*views, grid_columns=3)
+
+
+def run_blueprint(joint_names: tuple[str, ...]) -> rrb.Blueprint:
+    """3D robot, gait diagram and events on the left; per-joint commanded vs measured, load and loop
+    timing on the right."""
+    loads = rrb.TimeSeriesView(
+        name="load (fraction of max)", contents=[f"/{REAL}/joints/{j}/load" for j in joint_names]
+    )
+    timing = rrb.TimeSeriesView(name="loop: lateness µs, overruns", origin=f"/{REAL}/loop")
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                _robot_view((REAL,), "robot"),
+                rrb.StateTimelineView(name="gait: stance / swing", origin=f"/{REAL}/gait"),
+                rrb.TextLogView(name="events", origin=f"/{REAL}/events"),
+                row_shares=[3.0, 1.4, 1.0],
+            ),
+            rrb.Vertical(
+                _joint_grid(joint_names, (REAL,), ("command", "angle")),
+                rrb.Horizontal(loads, timing),
+                row_shares=[3.0, 1.2],
+            ),
+            column_shares=[2.0, 3.0],
+        ),
+        rrb.TimePanel(state="collapsed"),
+        collapse_panels=True,
+    )
+
+
+def compare_blueprint(joint_names: tuple[str, ...]) -> rrb.Blueprint:
+    """Both robots and torso tracks in 3D; per-joint real vs sim angle (and load in a tab);
+    forward displacement and heading, real vs sim."""
+    torso = [
+        rrb.TimeSeriesView(name=title, contents=[f"/{s}/torso/{key}" for s in (REAL, SIM)])
+        for key, title in (("forward", "forward displacement (m)"), ("heading", "heading (deg)"))
+    ]
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(_robot_view((REAL, SIM), "real (blue) vs twin (orange)"), *torso, row_shares=[3.0, 1.0, 1.0]),
+            rrb.Tabs(
+                rrb.Vertical(_joint_grid(joint_names, (REAL, SIM), ("command", "angle")), name="angle: real vs sim"),
+                rrb.Vertical(_joint_grid(joint_names, (REAL, SIM), ("load",)), name="load: real vs sim"),
+            ),
+            column_shares=[2.0, 3.0],
+        ),
+        rrb.TimePanel(state="collapsed"),
+        collapse_panels=True,
+    )

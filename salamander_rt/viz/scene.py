@@ -1,0 +1,145 @@
+"""The 3D scene: the twin's geometry (logged once, static) and the world (floor, target ball).
+
+Rerun 0.41 has no MJCF loader. Every body of the compiled MuJoCo model becomes one entity
+``<prefix>/robot/<body>`` holding its boxes, capsules and spheres in body coordinates; the view
+builder moves the entity with one ``Transform3D`` per tick (world pose from forward kinematics), so
+the bodies are flat children of ``robot`` and no frame tree is needed. The same model generates the
+URDF in ``/robot_description`` (:mod:`salamander_rt.sim.urdf`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+import rerun as rr
+from numpy.typing import NDArray
+
+from salamander_rt.config import Calibration
+
+F64 = NDArray[np.float64]
+Rgba = tuple[int, int, int, int]
+
+
+def xyzw(quat_wxyz: F64) -> F64:
+    """MuJoCo's (w, x, y, z) → Rerun's (x, y, z, w); works on (…, 4) arrays."""
+    return np.asarray(quat_wxyz)[..., [1, 2, 3, 0]]
+
+
+def _rgba(values: F64, tint: Rgba | None) -> Rgba:
+    if tint is not None:
+        return tint
+    r, g, b, a = (round(255 * float(v)) for v in values)
+    return (r, g, b, a)
+
+
+def _rotate_z(quat_wxyz: F64, length: float) -> F64:
+    out = np.zeros(3)
+    mujoco.mju_rotVecQuat(out, np.array([0.0, 0.0, length]), np.asarray(quat_wxyz, dtype=np.float64))
+    return out
+
+
+@dataclass
+class BodyGeometry:
+    """One body's shapes in body coordinates (positions m, quaternions (x, y, z, w))."""
+
+    body: str
+    boxes: list[tuple[F64, F64, F64, F64]] = field(default_factory=list)
+    """(half sizes, centre, quaternion, rgba 0–1)"""
+    capsules: list[tuple[float, float, F64, F64, F64]] = field(default_factory=list)
+    """(length between cap centres, radius, base translation, quaternion, rgba 0–1)"""
+    spheres: list[tuple[float, F64, F64]] = field(default_factory=list)
+    """(radius, centre, rgba 0–1)"""
+
+
+def robot_geometry(model: mujoco.MjModel) -> list[BodyGeometry]:
+    """Shapes of bodies 1… (``Kinematics.bodies`` order); the world body's floor and target are left out."""
+    bodies = [BodyGeometry(model.body(b).name) for b in range(1, model.nbody)]
+    for g in range(model.ngeom):
+        b = int(model.geom_bodyid[g])
+        if b == 0:
+            continue
+        size, pos, quat, rgba = model.geom_size[g], model.geom_pos[g], model.geom_quat[g], model.geom_rgba[g]
+        kind = model.geom_type[g]
+        target = bodies[b - 1]
+        if kind == mujoco.mjtGeom.mjGEOM_BOX:
+            target.boxes.append((size.copy(), pos.copy(), xyzw(quat), rgba.copy()))
+        elif kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
+            half = float(size[1])  # MuJoCo: half-length of the cylinder along the geom's z axis
+            base = pos - _rotate_z(quat, half)
+            target.capsules.append((2 * half, float(size[0]), base, xyzw(quat), rgba.copy()))
+        elif kind == mujoco.mjtGeom.mjGEOM_SPHERE:
+            target.spheres.append((float(size[0]), pos.copy(), rgba.copy()))
+    return bodies
+
+
+def log_robot_geometry(
+    rec: rr.RecordingStream, prefix: str, geometry: list[BodyGeometry], tint: Rgba | None = None
+) -> None:
+    """Static shapes under ``<prefix>/robot/<body>/{boxes,capsules,spheres}``; ``tint`` recolours all."""
+    for body in geometry:
+        path = f"{prefix}/robot/{body.body}"
+        if body.boxes:
+            rec.log(
+                f"{path}/boxes",
+                rr.Boxes3D(
+                    half_sizes=[b[0] for b in body.boxes],
+                    centers=[b[1] for b in body.boxes],
+                    quaternions=[b[2] for b in body.boxes],
+                    colors=[_rgba(b[3], tint) for b in body.boxes],
+                    fill_mode="solid",
+                ),
+                static=True,
+            )
+        if body.capsules:
+            rec.log(
+                f"{path}/capsules",
+                rr.Capsules3D(
+                    lengths=[c[0] for c in body.capsules],
+                    radii=[c[1] for c in body.capsules],
+                    translations=[c[2] for c in body.capsules],
+                    quaternions=[c[3] for c in body.capsules],
+                    colors=[_rgba(c[4], tint) for c in body.capsules],
+                    fill_mode="solid",
+                ),
+                static=True,
+            )
+        if body.spheres:
+            rec.log(
+                f"{path}/spheres",
+                rr.Ellipsoids3D(
+                    half_sizes=[[s[0]] * 3 for s in body.spheres],
+                    centers=[s[1] for s in body.spheres],
+                    colors=[_rgba(s[2], tint) for s in body.spheres],
+                    fill_mode="solid",
+                ),
+                static=True,
+            )
+
+
+def log_world(rec: rr.RecordingStream, calibration: Calibration) -> None:
+    """``/world/floor`` (flat terrain, the twin's only terrain so far) and ``/world/target`` (the ball)."""
+    twin = calibration.twin
+    rec.log("/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    rec.log(
+        "/world/floor",
+        rr.Boxes3D(
+            half_sizes=[[1.5, 0.6, 0.001]],
+            centers=[[1.0, 0.0, -0.001]],
+            colors=[(205, 205, 205, 255)],
+            fill_mode="solid",
+        ),
+        static=True,
+    )
+    rec.log(
+        "/world/target",
+        rr.Ellipsoids3D(
+            half_sizes=[[twin.target_radius_m] * 3],
+            centers=[[twin.target_distance_m, 0.0, twin.target_radius_m]],
+            colors=[(230, 13, 13, 255)],
+            fill_mode="solid",
+            labels=["target"],
+        ),
+        static=True,
+    )
