@@ -19,6 +19,12 @@ install: $(STAMP)
 demo: install
 	$(BIN)/salamander-rt run --backend sim --spine off --duration 24 --json logs/demo-spine-off.json
 	$(BIN)/salamander-rt run --backend sim --spine sine --duration 24 --json logs/demo-spine-sine.json
+	@# the hybrid gait (Hildebrand legs + spine; sine until the ONNX policy lands) with the live view saved
+	rm -rf logs/demo && $(BIN)/salamander-rt run --backend sim --spine sine --duration 24 --log logs/demo \
+		--rerun save:logs/demo/live.rrd --json logs/demo/metrics.json
+	$(BIN)/salamander-rt replay logs/demo/*-sim.mcap --save logs/demo/replay.rrd
+	$(BIN)/salamander-rt compare logs/demo/*-sim.mcap --save logs/demo/compare.rrd --json logs/demo/gaps.json
+	@echo "open the recording: $(BIN)/rerun logs/demo/live.rrd   (sim vs real: $(BIN)/rerun logs/demo/compare.rrd)"
 
 test: install
 	$(BIN)/python -m pytest
@@ -27,6 +33,7 @@ bench: install
 	$(BIN)/python bench/sim_speed.py
 	$(BIN)/python bench/bus_time.py
 	$(BIN)/python bench/logging_cost.py
+	$(BIN)/python bench/replay_speed.py
 
 lint: install
 	$(BIN)/ruff check salamander_rt tests bench scripts

@@ -4,7 +4,6 @@ ROS 2 decoder. No viewer and no GPU: screenshots are a docs script (`scripts/ren
 
 from __future__ import annotations
 
-import threading
 from collections import defaultdict
 from pathlib import Path
 
@@ -18,7 +17,6 @@ from salamander_rt.config import JOINT_NAMES, LEGS, Calibration
 from salamander_rt.errors import SalamanderError
 from salamander_rt.record.reader import read_series
 from salamander_rt.record.tick import TickRecord
-from salamander_rt.viz import live as live_module
 from salamander_rt.viz.live import LiveViewer
 from salamander_rt.viz.recording import Sink, parse_sink
 from tests.hil import run_cli
@@ -152,26 +150,36 @@ def _record(tick: int) -> TickRecord:
     return TickRecord(tick, "walk", tick * 0.01, tick * 0.01, 0.0, frame, None, JointCommand(np.zeros(n)))
 
 
-def test_live_viewer_drops_and_counts_when_its_thread_is_behind(
-    calibration: Calibration, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    entered, release = threading.Event(), threading.Event()
-    real_send = live_module.LiveViewer._send
+def test_live_viewer_drops_and_counts_instead_of_blocking(calibration: Calibration, tmp_path: Path) -> None:
+    import queue
 
-    def slow_send(self: LiveViewer, records: list[TickRecord], events: list[tuple[float, int, str]]) -> None:
-        entered.set()
-        release.wait()
-        real_send(self, records, events)
-
-    monkeypatch.setattr(live_module.LiveViewer, "_send", slow_send)
-    viewer = LiveViewer(calibration, Sink("save", str(tmp_path / "v.rrd")), batch_s=0.01, max_batch=1, queue_size=3)
-    viewer.put(_record(0))
-    assert entered.wait(timeout=30)  # the viewer thread is now busy with tick 0
-    for tick in range(1, 11):
+    out = tmp_path / "v.rrd"
+    viewer = LiveViewer(calibration, Sink("save", str(out)))
+    process_queue = viewer._queue
+    viewer._queue = queue.Queue(maxsize=3)  # a viewer that has fallen behind: nobody takes from it
+    for tick in range(10):
         viewer.put(_record(tick))  # returns at once: 3 are queued, 7 are dropped
-    assert viewer.dropped == 7
-    release.set()
+    viewer.event(0.1, 20, "lost too")
+    assert viewer.dropped == 8 and viewer._queue.qsize() == 3
+    viewer._queue = process_queue
+    for tick in range(10, 14):
+        viewer.put(_record(tick))
     viewer.close()
-    assert viewer.sent_ticks == 4
-    rows, _, _ = read_rrd(tmp_path / "v.rrd")
-    assert rows["/real/joints/spine/angle"] == 4
+    rows, _, _ = read_rrd(out)
+    assert rows["/real/joints/spine/angle"] == rows["/real/robot/front"] == 4
+
+
+def test_replay_of_an_unfinished_log(logged: tuple[Path, Path], tmp_path: Path) -> None:
+    """A log cut short (the process was killed): everything up to the last complete chunk is shown."""
+    mcap, _ = logged
+    cut = tmp_path / "cut.mcap"
+    data = mcap.read_bytes()
+    cut.write_bytes(data[: len(data) * 6 // 10])
+    series, raw = read_series(cut)
+    assert 0 < len(series) < TICKS and "config" in raw.metadata
+    np.testing.assert_array_equal(series.position_rad, read_series(mcap)[0].position_rad[: len(series)])
+    out = tmp_path / "cut.rrd"
+    done = run_cli("replay", str(cut), "--save", str(out))
+    assert done.returncode == 0, done.stderr
+    rows, _, _ = read_rrd(out)
+    assert rows["/real/robot/front"] == rows["/real/joints/spine/angle"] == len(series)

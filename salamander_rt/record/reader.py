@@ -2,10 +2,10 @@
 
 A 10-minute 100 Hz log holds ~240k messages on the topics used here; decoding each with a generic
 ROS 2 decoder would take longer than the replay budget (``bench/replay_speed.py``). Messages of one
-topic that have the same length have the same layout (same joint names, same frame id), so the
-first one is decoded field by field to find where the ``float64`` arrays sit and the rest are read
-as one strided ``numpy`` view. A topic whose messages vary in length falls back to the field-by-field
-decoder (:class:`CdrReader`, the inverse of :mod:`salamander_rt.record.cdr`). ``/tf`` is not read:
+topic that have the same length are taken to have the same layout (same joint names, same frame id:
+what the recorder writes), so the first of each length is decoded field by field
+(:class:`CdrReader`, the inverse of :mod:`salamander_rt.record.cdr`) to find where the ``float64``
+arrays sit, and the rest are read as one strided ``numpy`` view. ``/tf`` is not read:
 the viewers recompute the body frames from the joints and the torso pose.
 
 Works on unfinished files too (a streaming read up to the last complete chunk).
@@ -15,11 +15,12 @@ from __future__ import annotations
 
 import struct
 from collections import defaultdict
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from mcap.reader import NonSeekingReader
+from mcap.reader import NonSeekingReader, make_reader
 from numpy.typing import NDArray
 
 from salamander_rt.config import LEGS
@@ -87,34 +88,53 @@ class CdrReader:
         return values
 
 
-def _joint_state_layout(data: bytes) -> tuple[list[str], list[tuple[int, int]]]:
+def _joint_names(data: bytes) -> list[str]:
     r = CdrReader(data)
     r.time_ns()
     r.string()
-    names = r.strings()
-    return names, [r.f64_seq() for _ in range(3)]
+    return r.strings()
 
 
-def _pose_layout(data: bytes) -> tuple[int, int]:
+def _joint_state_layout(data: bytes) -> list[tuple[int, int]]:
+    """position, velocity, effort of a ``sensor_msgs/JointState``."""
+    r = CdrReader(data)
+    r.time_ns()
+    r.string()
+    r.strings()
+    return [r.f64_seq() for _ in range(3)]
+
+
+def _pose_layout(data: bytes) -> list[tuple[int, int]]:
+    """position xyz + orientation xyzw of a ``geometry_msgs/PoseStamped``."""
     r = CdrReader(data)
     r.time_ns()
     r.string()
     r._align(8)
-    return r.pos, 7
+    return [(r.pos, 7)]
 
 
-def _arrays(datas: list[bytes], fields: list[tuple[int, int]]) -> list[NDArray[np.float64]]:
-    """Each (offset, count) field of every message, stacked (N, count); messages laid out like the first."""
-    n = len(datas)
-    if n == 0:
-        return [np.zeros((0, c)) for _, c in fields]
-    size = len(datas[0])
-    if any(len(d) != size for d in datas):
-        return [np.array([np.frombuffer(d, "<f8", c, o) for d in datas]).reshape(n, c) for o, c in fields]
-    rows = np.frombuffer(b"".join(datas), dtype=np.uint8).reshape(n, size)
-    return [
-        np.ascontiguousarray(rows[:, o : o + 8 * c]).view("<f8").reshape(n, c).astype(np.float64) for o, c in fields
-    ]
+Layout = Callable[[bytes], list[tuple[int, int]]]
+"""A message → the (offset, count) of each float64 array wanted from it."""
+
+
+def _arrays(topic: str, datas: list[bytes], layout: Layout) -> list[NDArray[np.float64]]:
+    """Each field of every message, stacked (N, count). Messages are grouped by length; within a group
+    every message is laid out like the group's first (same names, same frame id)."""
+    if not datas:
+        return [np.zeros((0, 0))]
+    groups: dict[int, list[int]] = defaultdict(list)
+    for i, data in enumerate(datas):
+        groups[len(data)].append(i)
+    counts = [c for _, c in layout(datas[0])]
+    out = [np.empty((len(datas), c)) for c in counts]
+    for size, index in groups.items():
+        fields = layout(datas[index[0]])
+        if [c for _, c in fields] != counts:
+            raise SalamanderError(f"{topic}: array lengths change within the log ({counts} then {fields})")
+        rows = np.frombuffer(b"".join(datas[i] for i in index), dtype=np.uint8).reshape(len(index), size)
+        for k, (offset, count) in enumerate(fields):
+            out[k][index] = np.ascontiguousarray(rows[:, offset : offset + 8 * count]).view("<f8")
+    return out
 
 
 @dataclass
@@ -125,23 +145,38 @@ class RawLog:
     metadata: dict[str, dict[str, str]]
 
 
+def _wanted_topics(path: Path) -> list[str] | None:
+    """The topics to decode, from the summary of a finished file (skipping ``/tf`` halves the read);
+    ``None`` (every topic, filtered while reading) for an unfinished one."""
+    try:
+        with path.open("rb") as f:
+            summary = make_reader(f).get_summary()
+    except Exception:  # no summary: the file was not finished
+        return None
+    if summary is None:
+        return None
+    return [c.topic for c in summary.channels.values() if c.topic in TOPICS or c.topic.startswith("/mocap/")]
+
+
 def read_raw(path: Path) -> RawLog:
     if not path.is_file():
         raise SalamanderError(f"{path}: no such file; give the run's .mcap (see `salamander-rt log info`)")
     messages: dict[str, list[tuple[int, bytes]]] = defaultdict(list)
     metadata: dict[str, dict[str, str]] = {}
+    wanted = _wanted_topics(path)
     with path.open("rb") as f:
         reader = NonSeekingReader(f)
         try:
-            for _, channel, message in reader.iter_messages(log_time_order=False):
+            for _, channel, message in reader.iter_messages(topics=wanted, log_time_order=False):
                 topic = channel.topic
                 if topic in TOPICS or topic.startswith("/mocap/"):
                     messages[topic].append((message.log_time, message.data))
         except Exception:  # an unfinished file: everything up to the last complete chunk
             pass
     with path.open("rb") as f:
-        try:
-            for record in NonSeekingReader(f).iter_metadata():
+        try:  # a finished file has an index to its metadata; an unfinished one is read through
+            reader = make_reader(f) if wanted is not None else NonSeekingReader(f)
+            for record in reader.iter_metadata():
                 metadata[record.name] = dict(record.metadata)
         except Exception:
             pass
@@ -160,14 +195,13 @@ def series_from_raw(raw: RawLog) -> RunSeries:
     """Joints, commands and gait aligned per tick (the recorder writes all three for every tick)."""
     states = raw.messages["/joint_states"]
     origin = states[0][0]
-    names, fields = _joint_state_layout(states[0][1])
-    position, velocity, effort = _arrays([d for _, d in states], fields)
+    names = _joint_names(states[0][1])
+    position, velocity, effort = _arrays("/joint_states", [d for _, d in states], _joint_state_layout)
     commands = raw.messages.get("/joint_commands", [])
     n = min(len(states), len(commands)) if commands else len(states)
     command = position.copy()
     if commands:
-        _, cfields = _joint_state_layout(commands[0][1])
-        command[:n] = _arrays([d for _, d in commands[:n]], cfields[:1])[0]
+        command[:n] = _arrays("/joint_commands", [d for _, d in commands[:n]], _joint_state_layout)[0]
     phase, stance, run_phase = np.zeros(n), np.ones((n, len(LEGS)), dtype=bool), np.full(n, "walk", dtype="<U8")
     legs: tuple[str, ...] = LEGS
     for i, (_, data) in enumerate(raw.messages.get("/gait", [])[:n]):
@@ -193,7 +227,7 @@ def series_from_raw(raw: RawLog) -> RunSeries:
     mocap = sorted(topic for topic in raw.messages if topic.startswith("/mocap/"))
     if mocap:
         poses = raw.messages[mocap[0]]
-        [pose] = _arrays([d for _, d in poses], [_pose_layout(poses[0][1])])
+        [pose] = _arrays(mocap[0], [d for _, d in poses], _pose_layout)
         series.torso_time_s = _times(poses, origin)
         series.torso_m = pose[:, :3]
         series.torso_wxyz = pose[:, [6, 3, 4, 5]]  # ROS (x, y, z, w) → (w, x, y, z)

@@ -108,6 +108,65 @@ class RunSeries:
 
 StanceFn = Callable[[float], Sequence[bool]]
 
+RUN_PHASES = ("settle", "walk", "stop")
+"""Run phases by code in a tick row (the loop's ``RUN_PHASES``; this layer does not import the loop)."""
+HEAD = 13
+"""Width of a tick row before the joint columns."""
+
+
+def tick_row(record: TickRecord) -> F64:
+    """One tick as a flat float64 row (cheap to pickle across a process boundary):
+
+    ``[time_s, gait_phase, run_phase code, lateness_s, overruns, torso valid, x, y, z, qw, qx, qy, qz,
+    position (J), velocity (J), load (J), command (J)]`` — ``HEAD + 4 J`` wide."""
+    f, m = record.frame, record.mocap
+    code = RUN_PHASES.index(record.run_phase) if record.run_phase in RUN_PHASES else -1
+    valid = m is not None and m.valid
+    head = [record.time_s, record.gait_phase, code, record.lateness_s, record.overruns, float(valid)]
+    pose = np.concatenate([m.position_m, m.quaternion_wxyz]) if m is not None and valid else np.zeros(7)
+    return np.concatenate([head, pose, f.position_rad, f.velocity_rad_s, f.load_estimate, record.command.position_rad])
+
+
+def series_from_rows(
+    rows: F64,
+    joint_names: tuple[str, ...],
+    stance: StanceFn,
+    origin_s: float,
+    events: Sequence[tuple[float, int, str]] = (),
+) -> RunSeries:
+    """Stack :func:`tick_row` rows (N, W); times relative to ``origin_s``, the loop clock time of the
+    run's first tick. ``stance`` is applied while walking; outside the walk every leg is in stance, as
+    the recorder logs it."""
+    j = len(joint_names)
+    rows = np.asarray(rows, dtype=np.float64).reshape(-1, HEAD + 4 * j)
+    time_s = rows[:, 0] - origin_s
+    phase = rows[:, 1]
+    codes = rows[:, 2].astype(int)
+    run_phase = np.array([RUN_PHASES[c] if 0 <= c < len(RUN_PHASES) else "?" for c in codes], dtype=np.str_)
+    stances = np.ones((len(rows), len(LEGS)), dtype=bool)
+    for i in np.flatnonzero(run_phase == "walk"):
+        stances[i] = stance(float(phase[i]))
+    tracked = rows[:, 5] > 0
+    joints = rows[:, HEAD:].reshape(len(rows), 4, j)
+    return RunSeries(
+        joint_names,
+        time_s,
+        joints[:, 0].copy(),
+        joints[:, 1].copy(),
+        joints[:, 2].copy(),
+        joints[:, 3].copy(),
+        phase.copy(),
+        stances,
+        run_phase,
+        time_s[tracked],
+        rows[tracked, 6:9],
+        rows[tracked, 9:13],
+        time_s.copy(),
+        rows[:, 3] * 1e6,
+        rows[:, 4].copy(),
+        [(t - origin_s, level, text) for t, level, text in events],
+    )
+
 
 def series_from_ticks(
     records: Sequence[TickRecord],
@@ -116,37 +175,6 @@ def series_from_ticks(
     origin_s: float,
     events: Sequence[tuple[float, int, str]] = (),
 ) -> RunSeries:
-    """Stack tick records (times relative to ``origin_s``, the loop clock time of the run's first tick).
-
-    ``stance`` is applied while walking; outside the walk every leg is in stance, as the recorder logs it."""
-    n = len(records)
-    time_s = np.fromiter((r.time_s for r in records), dtype=np.float64, count=n) - origin_s
-    phase = np.fromiter((r.gait_phase for r in records), dtype=np.float64, count=n)
-    stances = np.ones((n, len(LEGS)), dtype=bool)
-    for i, r in enumerate(records):
-        if r.run_phase == "walk":
-            stances[i] = stance(r.gait_phase)
-    tracked = [r for r in records if r.mocap is not None and r.mocap.valid]
-    j = len(joint_names)
-
-    def stack(values: list[F64], width: int) -> F64:
-        return np.array(values, dtype=np.float64).reshape(-1, width)
-
-    return RunSeries(
-        joint_names,
-        time_s,
-        stack([r.frame.position_rad for r in records], j),
-        stack([r.frame.velocity_rad_s for r in records], j),
-        stack([r.frame.load_estimate for r in records], j),
-        stack([r.command.position_rad for r in records], j),
-        phase,
-        stances,
-        np.array([r.run_phase for r in records], dtype=np.str_),
-        np.fromiter((r.time_s for r in tracked), dtype=np.float64, count=len(tracked)) - origin_s,
-        stack([r.mocap.position_m for r in tracked if r.mocap is not None], 3),
-        stack([r.mocap.quaternion_wxyz for r in tracked if r.mocap is not None], 4),
-        time_s.copy(),
-        np.fromiter((r.lateness_s * 1e6 for r in records), dtype=np.float64, count=n),
-        np.fromiter((r.overruns for r in records), dtype=np.float64, count=n),
-        [(t - origin_s, level, text) for t, level, text in events],
-    )
+    """:func:`series_from_rows` of the records' rows."""
+    rows = np.array([tick_row(r) for r in records]) if records else np.zeros((0, HEAD + 4 * len(joint_names)))
+    return series_from_rows(rows, joint_names, stance, origin_s, events)

@@ -66,6 +66,8 @@ def log_styles(rec: rr.RecordingStream, src: str, joint_names: tuple[str, ...], 
     for name in ("x", "y", "forward", "heading"):
         color = COLORS["sim"] if sim else COLORS["angle"]
         rec.log(f"{src}/torso/{name}", rr.SeriesLines(colors=[color], names=[f"{src} {name}"]), static=True)
+    for name, color in (("lateness_us", (44, 160, 44)), ("overruns", (214, 39, 40))):
+        rec.log(f"{src}/loop/{name}", rr.SeriesLines(colors=[color], names=[name]), static=True)
     for leg in legs:
         rec.log(
             f"{src}/gait/{leg}",
