@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from mcap.reader import NonSeekingReader, make_reader
+from mcap.reader import McapReader, NonSeekingReader, make_reader
 from numpy.typing import NDArray
 
 from salamander_rt.config import LEGS
@@ -175,8 +175,8 @@ def read_raw(path: Path) -> RawLog:
             pass
     with path.open("rb") as f:
         try:  # a finished file has an index to its metadata; an unfinished one is read through
-            reader = make_reader(f) if wanted is not None else NonSeekingReader(f)
-            for record in reader.iter_metadata():
+            index: McapReader = make_reader(f) if wanted is not None else NonSeekingReader(f)
+            for record in index.iter_metadata():
                 metadata[record.name] = dict(record.metadata)
         except Exception:
             pass
