@@ -183,3 +183,38 @@ def test_replay_of_an_unfinished_log(logged: tuple[Path, Path], tmp_path: Path) 
     assert done.returncode == 0, done.stderr
     rows, _, _ = read_rrd(out)
     assert rows["/real/robot/front"] == rows["/real/joints/spine/angle"] == len(series)
+
+
+def test_live_view_over_grpc_to_a_running_receiver(tmp_path: Path) -> None:
+    """``--rerun connect:URL``: a ``rerun --save`` receiver (a gRPC server, no viewer, no GPU) gets
+    every tick."""
+    import os
+    import signal
+    import socket
+    import subprocess
+    import warnings
+
+    from tests.test_recorder import RERUN
+
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    out = tmp_path / "received.rrd"
+    cmd = [RERUN, "--port", str(port), "--bind", "127.0.0.1", "--save", str(out)]
+    server = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        assert server.stderr is not None
+        for line in server.stderr:  # wait for the server to say it listens, not for a fixed time
+            if "Listening for gRPC connections" in line:
+                break
+        url = f"rerun+http://127.0.0.1:{port}/proxy"
+        done = run_cli("run", "--backend", "sim", "--duration", "2", "--no-log", "--rerun", f"connect:{url}")
+        assert done.returncode == 0, done.stderr
+    finally:
+        os.killpg(server.pid, signal.SIGINT)  # the wrapper leaves its native child otherwise
+        server.communicate(timeout=30)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # a streamed .rrd has no footer; the streaming read is fine
+        rows, _, _ = read_rrd(out)
+    assert rows["/real/robot/front"] == rows["/real/joints/spine/angle"] == round(3.0 / 0.01)
+    assert rows["/real/events"] == 5
