@@ -14,12 +14,23 @@ from salamander_rt.errors import SalamanderError
 if TYPE_CHECKING:
     from salamander_rt.viz.compare import GapMetrics
     from salamander_rt.viz.live import LiveViewer
+    from salamander_rt.viz.recording import Sink
 
 RERUN_HELP = "stream the run to Rerun: spawn (a viewer), save:PATH (.rrd) or connect:URL (a running viewer)"
 
 
+def _sink(text: str) -> Sink:
+    """``--rerun`` checked while parsing, before anything is opened or energised."""
+    from salamander_rt.viz.recording import parse_sink
+
+    try:
+        return parse_sink(text)
+    except SalamanderError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix(f"--rerun {text!r}: ")) from None
+
+
 def add_rerun_option(run: argparse.ArgumentParser) -> None:
-    run.add_argument("--rerun", default=None, metavar="SINK", help=RERUN_HELP)
+    run.add_argument("--rerun", type=_sink, default=None, metavar="SINK", help=RERUN_HELP)
 
 
 def add_viz_parsers(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -42,12 +53,10 @@ def add_viz_parsers(sub: argparse._SubParsersAction) -> None:  # type: ignore[ty
     compare.add_argument("--json", type=Path, default=None, metavar="PATH", help="also write the gap metrics as JSON")
 
 
-def start_live_view(spec: str, calibration: Calibration, *, lossless: bool) -> LiveViewer:
+def start_live_view(sink: Sink, calibration: Calibration, *, lossless: bool) -> LiveViewer:
     """The ``--rerun`` viewer; ``lossless`` for lock-step runs (simulated time, waiting costs nothing)."""
     from salamander_rt.viz.live import LiveViewer
-    from salamander_rt.viz.recording import parse_sink
 
-    sink = parse_sink(spec)
     viewer = LiveViewer(calibration, sink, lossless=lossless)
     print(f"rerun: live view to {sink.kind} {sink.target}".rstrip())
     return viewer

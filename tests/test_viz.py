@@ -136,6 +136,12 @@ def test_replay_window(logged: tuple[Path, Path], tmp_path: Path) -> None:
     assert rows["/real/joints/spine/angle"] == rows["/real/robot/front"] == 101
 
 
+def test_a_bad_rerun_sink_is_refused_before_anything_runs(tmp_path: Path) -> None:
+    done = run_cli("run", "--duration", "1", "--log", str(tmp_path), "--rerun", "viewer")
+    assert done.returncode == 2 and "expected spawn, save:PATH or connect:URL" in done.stderr
+    assert not list(tmp_path.iterdir())  # no log was opened
+
+
 def test_sink_specs_and_the_message_for_a_bad_one() -> None:
     assert parse_sink("spawn") == Sink("spawn")
     assert parse_sink("save:logs/a.rrd") == Sink("save", "logs/a.rrd")
