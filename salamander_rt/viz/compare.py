@@ -109,8 +109,8 @@ def simulate_open_loop(real: RunSeries, calibration: Calibration, *, locked: boo
         raise SalamanderError("the log has no ticks to compare")
     backend = SimBackend(calibration, spine_locked=locked, initial_noise_rad=0.0)
     period = calibration.robot.control_period_s
-    position, velocity, load = np.empty((n, len(real.joint_names))), np.empty((n, len(real.joint_names))), None
-    load = np.empty_like(position)
+    shape = (n, len(real.joint_names))
+    position, velocity, load = np.empty(shape), np.empty(shape), np.empty(shape)
     torso_m, torso_wxyz = np.empty((n, 3)), np.empty((n, 4))
     gaps = np.maximum(1, np.rint(np.diff(real.time_s, append=real.time_s[-1] + period) / period).astype(int))
     with backend:
