@@ -1,5 +1,5 @@
-"""``salamander-rt`` command line: the parser and the dispatch; the commands live in ``cli_run`` and
-``cli_hw``. The ``cli*`` modules are the only ones that print."""
+"""``salamander-rt`` command line: the parser and the dispatch; the commands live in ``cli_run``,
+``cli_hw`` and ``cli_viz``. The ``cli*`` modules are the only ones that print."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ from salamander_rt.cli_common import positive_float
 from salamander_rt.cli_hw import cmd_emulate, cmd_pose, cmd_scan, cmd_servo
 from salamander_rt.cli_policy import add_policy_commands
 from salamander_rt.cli_run import cmd_log, cmd_run
+from salamander_rt.cli_viz import add_rerun_option, add_viz_parsers, cmd_compare, cmd_replay
 from salamander_rt.errors import SalamanderError
 
 log = logging.getLogger("salamander_rt")
@@ -87,6 +88,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="FRACTION",
         help="cap every servo's torque limit (first motion)",
     )
+    add_rerun_option(run)
 
     servo = sub.add_parser("servo", help="provision or inspect single servos")
     servo_sub = servo.add_subparsers(dest="servo_command", required=True)
@@ -174,6 +176,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--journal", type=Path, default=None, metavar="PATH", help="write what the servos saw as JSON at exit"
     )
     COMMANDS.update(add_policy_commands(sub))
+    add_viz_parsers(sub)
     return parser
 
 
@@ -184,6 +187,8 @@ COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "log": cmd_log,
     "servo": cmd_servo,
     "pose": cmd_pose,
+    "replay": cmd_replay,
+    "compare": cmd_compare,
 }
 
 
