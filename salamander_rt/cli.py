@@ -11,6 +11,7 @@ from pathlib import Path
 
 from salamander_rt import __version__
 from salamander_rt.cli_common import positive_float
+from salamander_rt.cli_daemon import add_daemon_parsers, cmd_ctl, cmd_daemon
 from salamander_rt.cli_hw import cmd_emulate, cmd_pose, cmd_scan, cmd_servo
 from salamander_rt.cli_run import cmd_log, cmd_run
 from salamander_rt.errors import SalamanderError
@@ -160,6 +161,7 @@ def build_parser() -> argparse.ArgumentParser:
     emulate.add_argument(
         "--journal", type=Path, default=None, metavar="PATH", help="write what the servos saw as JSON at exit"
     )
+    add_daemon_parsers(sub)
     return parser
 
 
@@ -170,6 +172,8 @@ COMMANDS = {
     "log": cmd_log,
     "servo": cmd_servo,
     "pose": cmd_pose,
+    "daemon": cmd_daemon,
+    "ctl": cmd_ctl,
 }
 
 

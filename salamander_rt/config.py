@@ -6,9 +6,10 @@ path, the value and what is allowed. See ``docs/architecture.md`` for the meanin
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
+from salamander_rt.config_daemon import DaemonConfig, SafetyConfig, load_daemon, load_safety
 from salamander_rt.errors import ConfigError
 from salamander_rt.servos.specs import PROTOCOL1_FORBIDDEN_ID, SERVO_MODELS, ServoModelSpec
 from salamander_rt.tomlreader import Table
@@ -102,6 +103,8 @@ class RobotConfig:
     gait: GaitConfig
     sine_spine: SineSpineConfig
     dynamixel: DynamixelConfig = DynamixelConfig()
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    daemon: DaemonConfig = field(default_factory=DaemonConfig)
 
     @property
     def control_period_s(self) -> float:
@@ -207,8 +210,10 @@ def load_robot(file: Path) -> RobotConfig:
     sine.finish()
     spine.finish()
     dynamixel = _load_dynamixel(root.optional_table("dynamixel"))
+    safety = load_safety(root.optional_table("safety"))
+    daemon = load_daemon(root.optional_table("daemon"))
     root.finish()
-    return RobotConfig(file, name, rate, buses, joints, gait, sine_spine, dynamixel)
+    return RobotConfig(file, name, rate, buses, joints, gait, sine_spine, dynamixel, safety, daemon)
 
 
 def _load_dynamixel(table: Table) -> DynamixelConfig:

@@ -19,3 +19,31 @@ def use_realtime_priority(priority: int, what: str) -> bool:
         return False
     log.info("%s runs at SCHED_FIFO priority %d", what, priority)
     return True
+
+
+MCL_CURRENT, MCL_FUTURE = 1, 2
+
+
+def lock_memory() -> bool:
+    """``mlockall(MCL_CURRENT | MCL_FUTURE)``: no page faults in the loop. Needs root or ``LimitMEMLOCK``."""
+    import ctypes
+    import ctypes.util
+
+    libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+    if libc.mlockall(MCL_CURRENT | MCL_FUTURE) != 0:
+        errno = ctypes.get_errno()
+        log.warning("mlockall not permitted (%s); memory may be paged (set LimitMEMLOCK=infinity)", os.strerror(errno))
+        return False
+    log.info("memory locked (mlockall)")
+    return True
+
+
+def pin_thread(cpus: tuple[int, ...], what: str) -> bool:
+    """Restrict the calling thread to ``cpus``; a CPU that does not exist is a warning."""
+    try:
+        os.sched_setaffinity(0, cpus)
+    except (OSError, ValueError) as exc:
+        log.warning("CPU affinity %s for the %s not possible (%s); any CPU", cpus, what, exc)
+        return False
+    log.info("%s pinned to CPU(s) %s", what, ",".join(map(str, cpus)))
+    return True

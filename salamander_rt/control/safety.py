@@ -11,8 +11,9 @@ import logging
 import numpy as np
 from numpy.typing import NDArray
 
-from salamander_rt.backends.frames import JointCommand
+from salamander_rt.backends.frames import JointCommand, SensorFrame
 from salamander_rt.config import RobotConfig
+from salamander_rt.mocap.base import MocapPose
 
 log = logging.getLogger(__name__)
 
@@ -27,7 +28,11 @@ class Safety:
         self.clipped_ticks = 0
         self.nonfinite_ticks = 0
 
-    def apply(self, target_rad: NDArray[np.float64]) -> JointCommand:
+    def apply(
+        self, target_rad: NDArray[np.float64], frame: SensorFrame | None = None, mocap: MocapPose | None = None
+    ) -> JointCommand:
+        """The safe command for ``target_rad``; ``frame`` and ``mocap`` are for the supervisor's checks
+        (:mod:`salamander_rt.control.supervisor`), unused here."""
         finite = np.isfinite(target_rad)
         if not finite.all():
             self.nonfinite_ticks += 1

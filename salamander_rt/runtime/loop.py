@@ -74,6 +74,7 @@ class ControlLoop:
         observer: Callable[[TickRecord], None] | None = None,
         events: Callable[[float, int, str], None] | None = None,
         mocap: MocapSource | None = None,
+        safety: Safety | None = None,
     ) -> None:
         self.backend = backend
         self.clock = clock
@@ -81,7 +82,9 @@ class ControlLoop:
         self.schedule: GaitConfig = robot.gait
         self.gait = gait or GaitParams.from_config(robot.gait)
         self.spine = spine
-        self.safety = Safety(robot)
+        self.safety = safety if safety is not None else Safety(robot)
+        self.after_tick: Callable[[], None] | None = None
+        """Called at the end of every tick (the daemon pings the watchdog and checks trips here)."""
         self.observer = observer
         self.period_s = robot.control_period_s
         names = robot.joint_names
@@ -141,11 +144,8 @@ class ControlLoop:
             self._step("settle", weight=1.0 - smooth_step(2.0 * (index + 1) / count), hold=start)
 
     def _walk(self, duration_s: float) -> None:
-        ramp_s = self.schedule.ramp_in_s
         for index, _ in self._due(duration_s):
-            walk_time_s = index * self.period_s
-            weight = 1.0 if ramp_s <= 0.0 else min(1.0, walk_time_s / ramp_s)
-            self._step("walk", weight=weight, walk_time_s=walk_time_s)
+            self.walk_tick(index * self.period_s)
 
     def _ramp_to_rest(self) -> None:
         start = self._last_command.position_rad.copy()
@@ -165,22 +165,85 @@ class ControlLoop:
         except Exception as again:  # the backend may be gone; torque off still follows
             log.error("safe-stop ramp failed (%s); turning torque off", again)
 
+    # -- driven tick by tick (the daemon) --------------------------------------------------------
+    @property
+    def slot(self) -> int:
+        """The deadline-grid slot of the next tick (slots lost to overruns are skipped)."""
+        return self._slot
+
+    def restart_grid(self) -> None:
+        """Put the next tick's deadline at now (after a pause, e.g. while disarmed the daemon idles)."""
+        self._timer.origin_s = self.clock.now() - self._slot * self.period_s
+
+    def arm(self) -> NDArray[np.float64]:
+        """Torque on and read; returns the measured pose (then :meth:`settle` from it)."""
+        self._stopping = False
+        self.backend.enable_torque()
+        measured = self.backend.read().position_rad
+        self.restart_grid()
+        self._event(LOG_INFO, "armed: torque on")
+        return measured
+
+    def settle(self, measured_rad: NDArray[np.float64]) -> None:
+        self._settle(measured_rad)
+
+    def walk_tick(self, walk_time_s: float) -> None:
+        """One walking tick at ``walk_time_s`` into the walk (the amplitude ramps in over ``ramp_in_s``)."""
+        ramp_s = self.schedule.ramp_in_s
+        weight = 1.0 if ramp_s <= 0.0 else min(1.0, walk_time_s / ramp_s)
+        self._step("walk", weight=weight, walk_time_s=walk_time_s)
+
+    def hold_tick(self, pose_rad: NDArray[np.float64], run_phase: str = "hold") -> None:
+        self._step(run_phase, weight=1.0, hold=pose_rad)
+
+    def idle_tick(self, run_phase: str = "disarmed") -> None:
+        """A tick that only reads (torque off): the command logged is the measured pose, nothing is written."""
+        self._step(run_phase, weight=1.0, write=False)
+
+    def ramp_to_rest(self) -> None:
+        self._ramp_to_rest()
+
+    def safe_stop(self, exc: BaseException) -> None:
+        """The one error path (ramp to rest if the backend answers); torque off is the caller's next call."""
+        self._on_error(exc)
+
+    @property
+    def last_command(self) -> JointCommand:
+        return self._last_command
+
+    @property
+    def overruns(self) -> int:
+        return self._timer.overruns
+
+    def event(self, level: int, text: str) -> None:
+        """An ``/events`` entry stamped with the loop clock."""
+        self._event(level, text)
+
     # -- the tick -------------------------------------------------------------------------------
     def _step(
-        self, run_phase: str, *, weight: float, walk_time_s: float = 0.0, hold: NDArray[np.float64] | None = None
+        self,
+        run_phase: str,
+        *,
+        weight: float,
+        walk_time_s: float = 0.0,
+        hold: NDArray[np.float64] | None = None,
+        write: bool = True,
     ) -> None:
         """One tick. The target is ``rest + weight · (pose − rest)`` where the pose is ``hold`` or, when
-        walking, the gait and spine pose at ``walk_time_s``."""
+        walking, the gait and spine pose at ``walk_time_s``; ``write=False`` only reads (torque off)."""
         lateness = self.clock.wait_until(self._timer.deadline(self._slot))
         tick_time = self.clock.now()
         work_start = time.perf_counter()
         frame = self._read()
         mocap = self._mocap.latest() if self._mocap is not None else None
         phase = (walk_time_s * self.gait.frequency_hz) % 1.0 if hold is None else 0.0
-        pose = hold if hold is not None else self._walking_pose(phase, frame, mocap)
-        command = self.safety.apply(self._rest + weight * (pose - self._rest))
-        self.backend.write(command)
-        self._last_command = command
+        if write:
+            pose = hold if hold is not None else self._walking_pose(phase, frame, mocap)
+            command = self.safety.apply(self._rest + weight * (pose - self._rest), frame, mocap)
+            self.backend.write(command)
+            self._last_command = command
+        else:
+            command = JointCommand(frame.position_rad)
         if self.observer is not None:
             self.observer(
                 TickRecord(
@@ -198,6 +261,8 @@ class ControlLoop:
             )
         self._tick += 1
         self._slot = self._timer.finish_tick(self._slot, lateness, time.perf_counter() - work_start, self.clock.now())
+        if self.after_tick is not None:
+            self.after_tick()
 
     def _event(self, level: int, text: str) -> None:
         if self._events is not None:

@@ -296,6 +296,7 @@ class Emulator:
     def journal(self) -> dict[str, object]:
         return {
             "wall_time_s": time.monotonic() - self.start_s,
+            "start_monotonic_s": self.start_s,
             "max_oversleep_ms": self.max_oversleep_s * 1000,
             "unplugged_at_s": self.unplugged_at_s,
             "faults": self.faults.specs,
