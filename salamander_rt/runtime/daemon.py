@@ -17,6 +17,7 @@ end the process: their reaction (hold, safe stop, torque off) leaves the daemon 
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import enum
 import gc
@@ -137,7 +138,8 @@ class Daemon:
             self.loop.restart_grid()
             while not self._stop.is_set():
                 self._boundary()
-                self._tick()
+                with contextlib.suppress(_TorqueOffNow):  # the reaction follows at the boundary
+                    self._tick()
             self._shutdown()
             return 0
         except SalamanderError as exc:
