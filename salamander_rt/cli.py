@@ -10,6 +10,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from salamander_rt import __version__
+from salamander_rt.cli_calibrate import add_calibrate_parser, cmd_calibrate
 from salamander_rt.cli_common import positive_float
 from salamander_rt.cli_daemon import add_daemon_parsers, cmd_ctl, cmd_daemon
 from salamander_rt.cli_hw import cmd_emulate, cmd_pose, cmd_scan, cmd_servo
@@ -152,6 +153,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="JOINT=BAUD",
         help="that joint's servo starts at another baud",
     )
+    emulate.add_argument(
+        "--offset",
+        action="append",
+        default=[],
+        metavar="JOINT=TICKS",
+        help="that joint's servo horn is mounted TICKS off robot.toml's zero (for calibrate zero)",
+    )
     emulate.add_argument("--mocap", default=None, metavar="HOST:PORT", help="publish the twin's torso pose as NatNet")
     emulate.add_argument("--mocap-rate", type=float, default=120.0, metavar="HZ", help="mocap frame rate (default 120)")
     emulate.add_argument("--mocap-latency-ms", type=float, default=4.0, help="capture-to-send latency (default 4 ms)")
@@ -162,6 +170,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--journal", type=Path, default=None, metavar="PATH", help="write what the servos saw as JSON at exit"
     )
     add_daemon_parsers(sub)
+    add_calibrate_parser(sub)
     return parser
 
 
@@ -174,6 +183,7 @@ COMMANDS = {
     "pose": cmd_pose,
     "daemon": cmd_daemon,
     "ctl": cmd_ctl,
+    "calibrate": cmd_calibrate,
 }
 
 

@@ -110,16 +110,21 @@ def mocap_stream(args: argparse.Namespace) -> MocapStreamConfig | None:
     )
 
 
-def start_bauds(specs: list[str]) -> dict[str, int]:
+def joint_integers(specs: list[str], option: str, example: str) -> dict[str, int]:
+    """``JOINT=N`` options (``--start-baud``, ``--offset``); N may be negative."""
     from salamander_rt.errors import ConfigError
 
     out = {}
     for spec in specs:
-        joint, _, rate = spec.partition("=")
-        if not rate.isdigit():
-            raise ConfigError("--start-baud", spec, "expected JOINT=BAUD, e.g. spine=57600")
-        out[joint] = int(rate)
+        joint, _, value = spec.partition("=")
+        if not value.removeprefix("-").isdigit():
+            raise ConfigError(option, spec, f"expected JOINT=INTEGER, e.g. {example}")
+        out[joint] = int(value)
     return out
+
+
+def start_bauds(specs: list[str]) -> dict[str, int]:
+    return joint_integers(specs, "--start-baud", "spine=57600")
 
 
 def cmd_emulate(args: argparse.Namespace) -> int:
@@ -138,6 +143,7 @@ def cmd_emulate(args: argparse.Namespace) -> int:
         factory_new=args.factory_new,
         connected=args.connected,
         start_bauds=start_bauds(args.start_baud),
+        offsets_ticks=joint_integers(args.offset, "--offset", "LF_elevation=-12"),
     )
     emulator.install_signals()
     if args.realtime_priority:

@@ -19,14 +19,15 @@ import termios
 import time
 import tty
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from types import FrameType
 
 from salamander_rt.config import Calibration, provisioning_order
 from salamander_rt.errors import ConfigError
+from salamander_rt.servos.specs import RAD_PER_TICK
 from salamander_rt.servos.tables import TABLES, Field
-from salamander_rt.servos.units import baud_to_register
+from salamander_rt.servos.units import baud_to_register, rad_to_ticks
 from salamander_rt.sim.emulator.bus import EmulatedBus
 from salamander_rt.sim.emulator.faults import FaultPlan
 from salamander_rt.sim.emulator.links import PhysicsLink, StaticLink
@@ -58,6 +59,22 @@ def baud_register(servo: EmulatedServo, rate: int) -> int:
         raise ConfigError("--start-baud", str(rate), str(exc)) from None
 
 
+def mounted_off(calibration: Calibration, offsets_ticks: dict[str, int]) -> Calibration:
+    """The emulator's truth when servo horns are mounted ``offsets_ticks`` away from robot.toml's zero:
+    at a joint angle of 0 its servo reads ``512 + ticks`` more than robot.toml predicts (``--offset``)."""
+    robot = calibration.robot
+    unknown = sorted(set(offsets_ticks) - set(robot.joint_names))
+    if unknown:
+        raise ConfigError("--offset", unknown[0], f"no such joint; joints: {', '.join(robot.joint_names)}")
+    joints = tuple(
+        replace(j, zero_offset_rad=j.zero_offset_rad - j.sign * offsets_ticks[j.name] * RAD_PER_TICK)
+        if j.name in offsets_ticks
+        else j
+        for j in robot.joints
+    )
+    return replace(calibration, robot=replace(robot, joints=joints))
+
+
 IDLE_WAKE_S = 0.001
 """Longest sleep between wake-ups (physics is stepped at least this often)."""
 
@@ -87,7 +104,9 @@ class Emulator:
         factory_new: bool = False,
         connected: int | None = None,
         start_bauds: dict[str, int] | None = None,
+        offsets_ticks: dict[str, int] | None = None,
     ) -> None:
+        calibration = mounted_off(calibration, offsets_ticks or {})
         robot = calibration.robot
         unknown = sorted(set(links) - {b.name for b in robot.buses})
         if unknown:
@@ -104,6 +123,10 @@ class Emulator:
             if joint.bus not in links or joint.servo_id in self.faults.missing:
                 continue
             servo = EmulatedServo(TABLES[joint.servo.name], 1 if factory_new else joint.servo_id)
+            if joint.name in (offsets_ticks or {}):  # static servos: held at the zero pose by hand
+                zero_tick = int(rad_to_ticks(0.0, joint.sign, joint.zero_offset_rad))
+                servo.set(Field.PRESENT_POSITION, zero_tick)
+                servo.set(Field.GOAL_POSITION, zero_tick)
             if joint.name in (start_bauds or {}):
                 servo.set(Field.BAUD_RATE, baud_register(servo, (start_bauds or {})[joint.name]))
             supply = calibration.twin.servos[joint.servo.name].supply_v
