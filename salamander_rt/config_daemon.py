@@ -63,6 +63,8 @@ class DaemonConfig:
     gc_freeze: bool = True
     watchdog_fraction: float = 0.25
     """``WATCHDOG=1`` every this fraction of ``WatchdogSec`` (systemd wants at least every half)."""
+    idle_log_every_ticks: int = 10
+    """While DISARMED only every this many ticks go to the MCAP (the log of an idle day stays small)."""
 
 
 def _reaction(table: Table, name: str, default: str) -> str:
@@ -116,6 +118,7 @@ def load_daemon(table: Table) -> DaemonConfig:
         cpu_affinity=affinity,
         gc_freeze=table.boolean("gc_freeze", d.gc_freeze),
         watchdog_fraction=table.number("watchdog_fraction", d.watchdog_fraction, minimum=0.05, maximum=0.5),
+        idle_log_every_ticks=table.integer("idle_log_every_ticks", d.idle_log_every_ticks, minimum=1, maximum=100000),
     )
     table.finish()
     return config

@@ -18,6 +18,7 @@ from salamander_rt.config_daemon import DaemonConfig
 from salamander_rt.control.spine import OffSpine
 from salamander_rt.control.supervisor import Supervisor
 from salamander_rt.mocap.base import MocapPose, MocapSource
+from salamander_rt.record.tick import TickRecord
 from salamander_rt.runtime.clock import MonotonicClock
 from salamander_rt.runtime.daemon import Daemon
 from salamander_rt.runtime.loop import ControlLoop
@@ -76,6 +77,8 @@ class Running:
     backend: InjectingBackend
     events: list[tuple[str, int]]
     """``(text, backend writes so far)`` of every event."""
+    records: list[TickRecord]
+    """What reached the log (the daemon thins it while disarmed)."""
 
     def send(self, cmd: str, **fields: Any) -> dict[str, Any]:
         return self.daemon.submit({"cmd": cmd, **fields})
@@ -110,6 +113,7 @@ def running_daemon(
     robot = calib.robot
     backend = InjectingBackend(calib, spine_locked=True)
     events: list[tuple[str, int]] = []
+    records: list[TickRecord] = []
     supervisor = Supervisor(robot)
     loop = ControlLoop(
         backend,
@@ -118,6 +122,7 @@ def running_daemon(
         OffSpine(),
         mocap=mocap,
         safety=supervisor,
+        observer=records.append,
         events=lambda t, level, text: events.append((text, backend.writes)),
     )
     daemon = Daemon(loop, supervisor, DaemonConfig(autostart=autostart, gc_freeze=False), notify or SdNotify({}))
@@ -126,7 +131,7 @@ def running_daemon(
     thread.start()
     assert daemon.ready.wait(30)
     try:
-        yield Running(daemon, backend, events)
+        yield Running(daemon, backend, events, records)
     finally:
         backend.release.set()
         daemon.request_stop()

@@ -140,3 +140,25 @@ def test_each_check_trips_on_sim_with_its_configured_reaction(
             off_writes = next(w for text, w in run.events if text.startswith("torque off (safety"))
             ramp_ticks = off_writes - trip_writes
             assert (ramp_ticks > 1) if reaction == "safe_stop" else (ramp_ticks <= 1), ramp_ticks
+
+
+def test_the_log_is_thinned_while_disarmed(calibration: Calibration) -> None:
+    with running_daemon(calibration) as run:
+        run.wait_status(lambda s: s["tick"] >= 40)
+        run.send("arm")
+        start = run.send("status")["tick"]
+        run.wait_status(lambda s: s["tick"] >= start + 20)
+    idle = [r.tick for r in run.records if r.run_phase == "disarmed"]
+    armed = [r.tick for r in run.records if r.run_phase == "armed"]
+    assert idle and all(tick % 10 == 0 for tick in idle) and len(idle) <= 1 + max(idle) // 10
+    assert len(armed) >= 15 and armed == list(range(armed[0], armed[0] + len(armed))), "armed ticks: every one"
+
+
+def test_real_time_settings_degrade_with_a_warning(caplog: pytest.LogCaptureFixture) -> None:
+    from salamander_rt.realtime import pin_thread, use_realtime_priority
+
+    assert not pin_thread((4096,), "control thread")
+    assert not use_realtime_priority(1000, "control thread")
+    warnings = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert any("CPU affinity (4096,) for the control thread not possible" in w for w in warnings), warnings
+    assert any("SCHED_FIFO 1000 for the control thread not permitted" in w for w in warnings), warnings

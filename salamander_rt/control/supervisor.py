@@ -25,6 +25,7 @@ from __future__ import annotations
 import enum
 import logging
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,6 +38,8 @@ from salamander_rt.mocap.base import MocapPose
 from salamander_rt.servos.specs import OPERATING_LIMITS
 
 log = logging.getLogger(__name__)
+
+TRIP_HISTORY = 1000
 
 
 class Reaction(enum.IntEnum):
@@ -109,8 +112,9 @@ class Supervisor(Safety):
         self._active: set[tuple[str, str | None]] = set()
         self._pending: list[Trip] = []
         self._ticks = 0
-        self.trips: list[Trip] = []
-        """Every trip since start-up, in order."""
+        self.trips: deque[Trip] = deque(maxlen=TRIP_HISTORY)
+        """The latest trips, in order (``trip_count`` counts all since start-up)."""
+        self.trip_count = 0
 
     # -- the tick's call ----------------------------------------------------------------------------
     def apply(
@@ -148,9 +152,11 @@ class Supervisor(Safety):
         pending, self._pending = self._pending, []
         return pending
 
-    def reset(self, position_rad: NDArray[np.float64]) -> None:
-        """At arming: the rate limit starts from the measured pose, windows and streaks start empty."""
+    def reset(self, position_rad: NDArray[np.float64], overruns: int = 0) -> None:
+        """At arming: the rate limit starts from the measured pose, windows and streaks start empty
+        (``overruns`` is the loop's counter now, so misses while disarmed do not count)."""
         self._prev = np.clip(position_rad, self.min_rad, self.max_rad)
+        self._overruns_seen = overruns
         self._load[:] = 0.0
         self._stale_run[:] = 0
         self._overrun_streak = 0
@@ -237,3 +243,4 @@ class Supervisor(Safety):
             (log.warning if trip.reaction is Reaction.WARN else log.error)("%s", trip.text())
         self._pending.extend(found)
         self.trips.extend(found)
+        self.trip_count += len(found)

@@ -31,10 +31,12 @@ from typing import Any
 
 import numpy as np
 
+from salamander_rt.backends.base import State
 from salamander_rt.config_daemon import DaemonConfig
 from salamander_rt.control.supervisor import Reaction, Supervisor, Trip
 from salamander_rt.errors import SalamanderError
 from salamander_rt.realtime import pin_thread, use_realtime_priority
+from salamander_rt.record.tick import TickRecord
 from salamander_rt.runtime.loop import LOG_ERROR, LOG_INFO, ControlLoop
 from salamander_rt.runtime.sdnotify import SdNotify
 
@@ -99,12 +101,22 @@ class Daemon:
         watchdog_s = self.notify.watchdog_s
         self.ping_interval_s = watchdog_s * config.watchdog_fraction if watchdog_s else math.inf
         self._last_ping_s = -math.inf
-        self._hold = np.array([j.rest_rad for j in loop.robot.joints])
+        self._rest = np.array([j.rest_rad for j in loop.robot.joints])
+        self._hold = self._rest.copy()
         self._walk_start_slot = 0
         self._worst: Reaction | None = None
         self._last_trip: Trip | None = None
         self.pings = 0
         loop.after_tick = self._after_tick
+        record = loop.observer
+        if record is not None and config.idle_log_every_ticks > 1:
+            every = config.idle_log_every_ticks
+
+            def thinned(tick: TickRecord) -> None:
+                if tick.run_phase != "disarmed" or tick.tick % every == 0:
+                    record(tick)
+
+            loop.observer = thinned
 
     # -- other threads --------------------------------------------------------------------------------
     def submit(self, message: dict[str, Any]) -> dict[str, Any]:
@@ -131,7 +143,7 @@ class Daemon:
                 gc.freeze()  # start-up objects are permanent; collections in the loop stay short
                 log.info("gc.freeze(): %d objects frozen", gc.get_freeze_count())
             self._pinging = True
-            if self.config.autostart:
+            if self.config.autostart and not self._stop.is_set():
                 self._arm()
             self.notify.ready(self.state.value)
             self.ready.set()
@@ -189,7 +201,7 @@ class Daemon:
             self._event(LOG_WARN if trip.reaction is Reaction.WARN else LOG_ERROR, trip.text())
             if self._worst is None or trip.reaction > self._worst:
                 self._worst = trip.reaction
-        if self._worst is Reaction.TORQUE_OFF and self.loop.backend.state.name == "ACTIVE":
+        if self._worst is Reaction.TORQUE_OFF and self.loop.backend.state is State.ACTIVE:
             raise _TorqueOffNow
 
     def _boundary(self) -> None:
@@ -239,10 +251,11 @@ class Daemon:
                 self._walk_start_slot = self.loop.slot
                 self._set_state(DaemonState.WALKING)
         elif cmd == "stop":
-            if state is DaemonState.WALKING:
+            if state is not DaemonState.DISARMED:  # walking, or holding where a trip stopped it
                 self._guarded(self.loop.ramp_to_rest)
-                self._hold = np.array([j.rest_rad for j in self.loop.robot.joints])
-                self._set_state(DaemonState.ARMED)
+                self._hold = self._rest.copy()
+                if self.state is not DaemonState.DISARMED:
+                    self._set_state(DaemonState.ARMED)
         elif cmd == "disarm":
             if state is not DaemonState.DISARMED:
                 self._guarded(self.loop.ramp_to_rest)
@@ -276,11 +289,11 @@ class Daemon:
         trip = self._last_trip
         return {
             "state": self.state.value,
-            "torque": self.loop.backend.state.name == "ACTIVE",
+            "torque": self.loop.backend.state is State.ACTIVE,
             "tick": self.loop.slot,
             "overruns": self.loop.overruns,
             "watchdog_pings": self.pings,
-            "trips": len(self.supervisor.trips),
+            "trips": self.supervisor.trip_count,
             "last_trip": trip.text() if trip is not None else None,
             "gait": {k: getattr(self.loop.gait, k) for k in SETTABLE},
         }
@@ -289,8 +302,8 @@ class Daemon:
     def _arm(self) -> None:
         self._set_state(DaemonState.ARMED, "arming")
         measured = self.loop.arm()
-        self.supervisor.reset(measured)
-        self._hold = np.array([j.rest_rad for j in self.loop.robot.joints])
+        self.supervisor.reset(measured, self.loop.overruns)
+        self._hold = self._rest.copy()
         self._guarded(lambda: self.loop.settle(measured))
         if self.state is DaemonState.ARMED:
             self._set_state(DaemonState.ARMED)
@@ -322,7 +335,7 @@ class Daemon:
     def _fault(self, exc: BaseException) -> None:
         self._healthy = False  # no more watchdog pings: the loop is not healthy
         self.notify.status(f"fault: {exc}")
-        if self.loop.backend.state.name == "ACTIVE":
+        if self.loop.backend.state is State.ACTIVE:
             self.loop.safe_stop(exc)
         else:
             self._event(LOG_ERROR, f"fault: {type(exc).__name__}: {exc}")

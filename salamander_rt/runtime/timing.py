@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -13,10 +14,13 @@ log = logging.getLogger(__name__)
 WARN_INTERVAL_S = 1.0
 """At most one overrun warning per this many seconds of loop time."""
 
+HISTORY_TICKS = 200_000
+"""Ticks kept for :meth:`TickTimer.summary` (33 min at 100 Hz): a long-lived daemon must not grow."""
+
 
 @dataclass(frozen=True)
 class TimingSummary:
-    """Wake-up lateness and work time per tick, in microseconds."""
+    """Wake-up lateness and work time per tick, in microseconds (over the last ``HISTORY_TICKS``)."""
 
     lateness_p50_us: float = 0.0
     lateness_p99_us: float = 0.0
@@ -38,8 +42,8 @@ class TickTimer:
         self.period_s = period_s
         self.origin_s = origin_s
         self.overruns = 0
-        self._lateness: list[float] = []
-        self._compute: list[float] = []
+        self._lateness: deque[float] = deque(maxlen=HISTORY_TICKS)
+        self._compute: deque[float] = deque(maxlen=HISTORY_TICKS)
         self._last_warning_s = -math.inf
         self._unreported = 0
 
