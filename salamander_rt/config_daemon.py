@@ -36,7 +36,7 @@ class SafetyConfig:
     load_reaction: str = "safe_stop"
     stale_budget_ticks: int = 3
     """Consecutive ticks without fresh data from a joint (the backend's own budget is a backstop)."""
-    stale_reaction: str = "safe_stop"
+    stale_reaction: str = "hold"
     max_tilt_deg: float = 50.0
     """Angle between the torso's up axis and the world's vertical (mocap); beyond it the robot fell."""
     tilt_reaction: str = "torque_off"

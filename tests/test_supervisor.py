@@ -148,9 +148,20 @@ def test_the_effective_limits_are_listed(calibration: Calibration) -> None:
 
 
 def test_a_bad_reaction_or_unknown_safety_key_names_the_key(edit: EditFn) -> None:
-    path = edit("robot.toml", "[dynamixel]", '[safety]\ntilt_reaction = "panic"\n\n[dynamixel]', 1)
+    path = edit("robot.toml", 'tilt_reaction = "torque_off"', 'tilt_reaction = "panic"', 1)
     with pytest.raises(ConfigError, match=r"safety\.tilt_reaction: 'panic' is not allowed; allowed: warn, hold"):
         load_calibration(path)
-    path = edit("robot.toml", 'tilt_reaction = "panic"', "max_tilt = 30", 1)
+    path = edit("robot.toml", 'tilt_reaction = "panic"', 'tilt_reaction = "warn"\nmax_tilt = 30', 1)
     with pytest.raises(ConfigError, match=r"safety\.max_tilt: unknown key"):
         load_calibration(path)
+
+
+def test_rate_limit_allows_for_the_time_an_overrun_took(calibration: Calibration) -> None:
+    sup = supervisor(calibration, max_rate_rad_s=1.0)  # 0.01 rad per 10 ms
+    sup.reset(np.zeros(N))
+    sup.apply(np.zeros(N), frame(stamp_s=1.00))
+    after_skip = sup.apply(one(0.025), frame(stamp_s=1.03)).position_rad  # two slots skipped: 30 ms
+    assert after_skip[0] == pytest.approx(0.025) and sup.collect() == []
+    stalled = sup.apply(one(0.5), frame(stamp_s=2.0)).position_rad  # a 1 s stall allows 3 periods at most
+    assert stalled[0] == pytest.approx(0.055)
+    assert [t.check for t in sup.collect()] == ["rate"]

@@ -12,6 +12,7 @@ check       trips when                                                   limit (
 position    measured angle outside ``[min_rad − m, max_rad + m]``        ``position_margin_rad``
 velocity    ``|measured speed|`` above the limit                         ``max_velocity_rad_s``
 rate        commanded change per second above the limit (also clipped)   ``max_rate_rad_s``
+            (per the time between the two frames, at most 3 periods)
 load        mean ``|load_estimate|`` over the window above the limit     ``max_load``, ``load_window_s``
 stale       a joint without fresh data for more ticks than the budget    ``stale_budget_ticks``
 tilt        torso up-axis more than the limit from vertical (mocap)      ``max_tilt_deg``
@@ -40,6 +41,8 @@ from salamander_rt.servos.specs import OPERATING_LIMITS
 log = logging.getLogger(__name__)
 
 TRIP_HISTORY = 1000
+MAX_RATE_TICKS = 3
+"""The rate limit allows for at most this many periods between two commands (after overruns)."""
 
 
 class Reaction(enum.IntEnum):
@@ -96,7 +99,6 @@ class Supervisor(Safety):
         n = len(robot.joints)
         margin = config.position_margin_rad
         self.low_rad, self.high_rad = self.min_rad - margin, self.max_rad + margin
-        self.max_step_rad = config.max_rate_rad_s * self.period_s
         self.window_ticks = max(1, round(config.load_window_s / self.period_s))
         self.max_temperature_c = np.array([OPERATING_LIMITS[j.servo.name].temperature_limit_c for j in robot.joints])
         self.min_voltage_v = np.array([OPERATING_LIMITS[j.servo.name].min_voltage_v for j in robot.joints])
@@ -109,6 +111,7 @@ class Supervisor(Safety):
         self._overrun_streak = 0
         self._overruns_seen = 0
         self._prev: NDArray[np.float64] | None = None
+        self._prev_stamp_s: float | None = None
         self._active: set[tuple[str, str | None]] = set()
         self._pending: list[Trip] = []
         self._ticks = 0
@@ -122,11 +125,19 @@ class Supervisor(Safety):
     ) -> JointCommand:
         command = super().apply(target_rad).position_rad
         found: list[Trip] = []
+        elapsed_s = self.period_s
+        if frame is not None:
+            # after an overrun the loop skips slots, so the command moves further in one tick: allow
+            # for the time that really passed (capped, so a long stall does not permit a jump)
+            if self._prev_stamp_s is not None:
+                elapsed_s = min(max(frame.stamp_s - self._prev_stamp_s, self.period_s), MAX_RATE_TICKS * self.period_s)
+            self._prev_stamp_s = frame.stamp_s
         if self._prev is not None:
             step = command - self._prev
-            too_fast = np.abs(step) > self.max_step_rad + 1e-12
-            self._edge(found, "rate", too_fast, np.abs(step) / self.period_s, self.config.max_rate_rad_s, "rad/s")
-            command = self._prev + np.clip(step, -self.max_step_rad, self.max_step_rad)
+            max_step = self.config.max_rate_rad_s * elapsed_s
+            too_fast = np.abs(step) > max_step + 1e-12
+            self._edge(found, "rate", too_fast, np.abs(step) / elapsed_s, self.config.max_rate_rad_s, "rad/s")
+            command = self._prev + np.clip(step, -max_step, max_step)
         self._prev = command
         if frame is not None:
             self._check_frame(found, frame)
@@ -156,6 +167,7 @@ class Supervisor(Safety):
         """At arming: the rate limit starts from the measured pose, windows and streaks start empty
         (``overruns`` is the loop's counter now, so misses while disarmed do not count)."""
         self._prev = np.clip(position_rad, self.min_rad, self.max_rad)
+        self._prev_stamp_s = None
         self._overruns_seen = overruns
         self._load[:] = 0.0
         self._stale_run[:] = 0
