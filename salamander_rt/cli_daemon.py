@@ -9,12 +9,15 @@ import signal
 import threading
 from pathlib import Path
 from types import FrameType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from salamander_rt.cli_run import open_mocap, print_joint_table
 from salamander_rt.config import load_calibration
 from salamander_rt.config_daemon import DEFAULT_SOCKET, DaemonConfig
 from salamander_rt.errors import SalamanderError
+
+if TYPE_CHECKING:
+    from salamander_rt.runtime.daemon import Daemon
 
 log = logging.getLogger(__name__)
 
@@ -125,7 +128,7 @@ def cmd_daemon(args: argparse.Namespace) -> int:
     return code
 
 
-def run_daemon_thread(daemon: Any) -> int:
+def run_daemon_thread(daemon: Daemon) -> int:
     """The control thread runs the daemon; this (main) thread takes SIGTERM/SIGINT and waits."""
     result: list[int] = []
 

@@ -59,9 +59,13 @@ def test_ready_after_torque_on_watchdog_from_the_loop_and_sigterm_stops_safely(t
     assert len(logs) == 1 and inspect_log(logs[0]).finished, "the MCAP must be finished on SIGTERM"
 
 
-def test_a_stalled_bus_stops_the_watchdog_pings_within_one_interval(tmp_path: Path) -> None:
-    fault = f"delay:40@{FAULT_AT_S}"  # every reply late: the loop gets no fresh data from then on
-    with EmulatorProcess(tmp_path, "--physics", "--realtime-priority", "20", "--fault", fault) as emulator:
+def test_a_bus_that_goes_quiet_stops_the_watchdog_pings_within_one_interval(tmp_path: Path) -> None:
+    # every servo stops answering at FAULT_AT_S: the loop gets no fresh data, trips, then faults
+    # (the in-process test in test_daemon.py blocks a read outright and the pings stop the same way)
+    faults = [
+        arg for servo_id in (1, 2, 3, 4, 5, 6, 7, 8, 10) for arg in ("--fault", f"silence:{servo_id}@{FAULT_AT_S}")
+    ]
+    with EmulatorProcess(tmp_path, "--physics", "--realtime-priority", "20", *faults) as emulator:
         with DaemonProcess(tmp_path, *daemon_args(emulator, "--autostart", "--no-log")) as daemon:
             assert daemon.wait() == 3, daemon.log()
         journal = emulator.stop()

@@ -26,6 +26,7 @@ import math
 import queue
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -308,7 +309,7 @@ class Daemon:
         if self.state is DaemonState.ARMED:
             self._set_state(DaemonState.ARMED)
 
-    def _guarded(self, ramp: Any) -> None:
+    def _guarded(self, ramp: Callable[[], None]) -> None:
         """Run a multi-tick ramp; a torque-off trip inside it ends it (torque off follows in ``_react``)."""
         try:
             ramp()
