@@ -73,3 +73,13 @@ def test_scan_lists_both_protocols_and_compares_with_the_table(tmp_path: Path) -
     assert "8 servo(s) answered" in done.stdout
     assert "  2        1  XL-320" in done.stdout and "  1       10  AX-12A" in done.stdout
     assert "missing: RH_protraction expects an XL-320 at id 7 (Protocol 2.0)" in done.stdout
+
+
+def test_a_short_late_reply_inside_the_sdk_ping_is_no_answer_not_a_traceback(monkeypatch: pytest.MonkeyPatch) -> None:
+    bus = DxlBus("u2d2", "/dev/null", 1_000_000, 1.0)
+
+    def short_reply(port: object, servo_id: int) -> tuple[int, int, int]:
+        raise IndexError("list index out of range")  # what dynamixel-sdk 4.1's Protocol 1.0 ping raises
+
+    monkeypatch.setattr(bus.p1, "ping", short_reply)
+    assert bus.ping(1, 10) is None and bus.failures == 1 and not bus.port.is_using

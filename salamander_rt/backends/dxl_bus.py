@@ -78,6 +78,12 @@ class DxlBus:
             model, result, _ = self.handler(protocol).ping(self.port, servo_id)
         except IO_ERRORS as exc:
             raise self._io(str(exc)) from None
+        except IndexError:
+            # dynamixel-sdk's Protocol 1.0 ping indexes its model-number read without checking the
+            # length: a late reply of another size taken for it (seen under heavy CPU load) raised here
+            self.port.is_using = False
+            self.failures += 1
+            return None
         self.transactions += 1
         return int(model) if result == COMM_SUCCESS else None
 
