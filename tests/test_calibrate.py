@@ -21,7 +21,7 @@ MOUNTED_OFF = {"LF_elevation": -12, "RH_protraction": 7, "spine": 25}
 def test_round_trip_recovers_known_offsets_within_one_tick(calibration_copy: Path, tmp_path: Path) -> None:
     original = (calibration_copy / "robot.toml").read_text()
     offsets = [arg for joint, ticks in MOUNTED_OFF.items() for arg in ("--offset", f"{joint}={ticks}")]
-    with EmulatorProcess(tmp_path, "--static", *offsets) as emulator:
+    with EmulatorProcess(tmp_path, "--static", "--realtime-priority", "20", *offsets) as emulator:
         done = run_cli(
             "calibrate", "zero", "--port", str(emulator.link), "--config", str(calibration_copy), "--yes",
             "--skip-direction",
@@ -42,7 +42,7 @@ def test_round_trip_recovers_known_offsets_within_one_tick(calibration_copy: Pat
 
 
 def test_the_direction_check_names_a_joint_that_went_the_wrong_way(calibration_copy: Path, tmp_path: Path) -> None:
-    with EmulatorProcess(tmp_path, "--static") as emulator:
+    with EmulatorProcess(tmp_path, "--static", "--realtime-priority", "20") as emulator:
         done = subprocess.run(
             [CLI, "calibrate", "zero", "--port", str(emulator.link), "--config", str(calibration_copy), *CHECK],
             input="\nn\n",  # Enter: the pose is held; then "no, it did not move the foot up"
