@@ -12,6 +12,7 @@ from typing import Any
 
 from salamander_rt.record.inspect import inspect_log
 from salamander_rt.runtime.control_socket import request
+from tests.conftest import EditFn
 from tests.daemon_helpers import DaemonProcess
 from tests.hil import EmulatorProcess
 
@@ -37,9 +38,17 @@ def assert_torque_off_last(journal: dict[str, Any]) -> None:
         assert not servo["torque_enabled"], servo["joint"]
 
 
-def test_ready_after_torque_on_watchdog_from_the_loop_and_sigterm_stops_safely(tmp_path: Path) -> None:
+def tolerant(edit: EditFn) -> Path:
+    """The shipped calibration, but a loaded CI machine's stalls of a few ticks do not end the run:
+    this test is about notify and shutdown, not stale data."""
+    edit("robot.toml", "stale_budget_ticks = 5 ", "stale_budget_ticks = 50 ", 1)
+    return edit("robot.toml", 'stale_reaction = "hold"', 'stale_reaction = "warn"', 1)
+
+
+def test_ready_after_torque_on_watchdog_from_the_loop_and_sigterm_stops_safely(tmp_path: Path, edit: EditFn) -> None:
+    config = tolerant(edit)
     with EmulatorProcess(tmp_path, "--physics", "--realtime-priority", "20") as emulator:
-        args = daemon_args(emulator, "--autostart", "--log", str(tmp_path / "logs"))
+        args = daemon_args(emulator, "--autostart", "--config", str(config), "--log", str(tmp_path / "logs"))
         with DaemonProcess(tmp_path, *args, watchdog_s=WATCHDOG_S) as daemon:
             notify = daemon.notify
             assert notify.wait_for(lambda m: any("READY" in f for _, f in m)), daemon.log()
