@@ -198,7 +198,7 @@ class ControlLoop:
 
     def idle_tick(self, run_phase: str = "disarmed") -> None:
         """A tick that only reads (torque off): the command logged is the measured pose, nothing is written."""
-        self._step(run_phase, weight=1.0, write=False)
+        self._step(run_phase, weight=1.0, hold=self._rest, write=False)
 
     def ramp_to_rest(self) -> None:
         self._ramp_to_rest()
@@ -237,8 +237,8 @@ class ControlLoop:
         frame = self._read()
         mocap = self._mocap.latest() if self._mocap is not None else None
         phase = (walk_time_s * self.gait.frequency_hz) % 1.0 if hold is None else 0.0
+        pose = hold if hold is not None else self._walking_pose(phase, frame, mocap)
         if write:
-            pose = hold if hold is not None else self._walking_pose(phase, frame, mocap)
             command = self.safety.apply(self._rest + weight * (pose - self._rest), frame, mocap)
             self.backend.write(command)
             self._last_command = command
