@@ -10,7 +10,9 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from salamander_rt import __version__
+from salamander_rt.cli_calibrate import add_calibrate_parser, cmd_calibrate
 from salamander_rt.cli_common import positive_float
+from salamander_rt.cli_daemon import add_daemon_parsers, cmd_ctl, cmd_daemon
 from salamander_rt.cli_hw import cmd_emulate, cmd_pose, cmd_scan, cmd_servo
 from salamander_rt.cli_policy import add_policy_commands
 from salamander_rt.cli_run import cmd_log, cmd_run
@@ -166,6 +168,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="JOINT=BAUD",
         help="that joint's servo starts at another baud",
     )
+    emulate.add_argument(
+        "--offset",
+        action="append",
+        default=[],
+        metavar="JOINT=TICKS",
+        help="that joint's servo horn is mounted TICKS off robot.toml's zero (for calibrate zero)",
+    )
     emulate.add_argument("--mocap", default=None, metavar="HOST:PORT", help="publish the twin's torso pose as NatNet")
     emulate.add_argument("--mocap-rate", type=float, default=120.0, metavar="HZ", help="mocap frame rate (default 120)")
     emulate.add_argument("--mocap-latency-ms", type=float, default=4.0, help="capture-to-send latency (default 4 ms)")
@@ -177,6 +186,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     COMMANDS.update(add_policy_commands(sub))
     add_viz_parsers(sub)
+    add_daemon_parsers(sub)
+    add_calibrate_parser(sub)
     return parser
 
 
@@ -189,6 +200,9 @@ COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "pose": cmd_pose,
     "replay": cmd_replay,
     "compare": cmd_compare,
+    "daemon": cmd_daemon,
+    "ctl": cmd_ctl,
+    "calibrate": cmd_calibrate,
 }
 
 

@@ -226,6 +226,9 @@ class PolicySpine(SpineController):
     def target(self, tick: SpineInput) -> float:
         return float(self.policy.decide(tick)[0])
 
+    def reset(self) -> None:
+        self.policy.reset()
+
 
 class PolicyTargets(JointTargets):
     """A pure-RL policy driving ``action_joints`` (legs, or legs and spine)."""

@@ -41,6 +41,9 @@ class SpineController(ABC):
     @abstractmethod
     def target(self, tick: SpineInput) -> float: ...
 
+    def reset(self) -> None:  # noqa: B027 - optional hook
+        """A new walk begins; stateless controllers have nothing to forget."""
+
 
 class JointTargets(ABC):
     """Overrides the walking targets of ``joint_names`` after gait and spine (the pure-RL baselines,

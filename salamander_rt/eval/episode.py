@@ -54,14 +54,14 @@ class Episode:
         self.target_xy_m = target_xy_m or (calibration.twin.target_distance_m, 0.0)
         self.mocap = self.backend.mocap()
         self.backend.open()
-        self.backend.enable_torque()
         self.loop = ControlLoop(self.backend, SimClock(), calibration.robot, spine, override=override)
-        self.loop.arm_and_settle()
+        self.loop.settle(self.loop.arm())
         self.tick = 0
+        self._period_s = calibration.robot.control_period_s
 
     def run_ticks(self, count: int) -> None:
         for _ in range(count):
-            self.loop.walk_tick(self.tick)
+            self.loop.walk_tick(self.tick * self._period_s)
             self.tick += 1
 
     def pose(self) -> MocapPose:
@@ -72,7 +72,7 @@ class Episode:
 
     def tick_input(self) -> SpineInput:
         """What the next walking tick's controllers will see (the sim's reads have no side effects)."""
-        return SpineInput(self.loop.walk_phase(self.tick), self.backend.read(), self.pose())
+        return SpineInput(self.loop.walk_phase(self.tick * self._period_s), self.backend.read(), self.pose())
 
     def distance_to_target_m(self) -> float:
         xy = self.pose().position_m[:2]
