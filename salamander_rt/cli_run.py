@@ -11,6 +11,7 @@ from salamander_rt.cli_viz import fan_out, start_live_view
 from salamander_rt.config import Calibration, load_calibration
 from salamander_rt.errors import SalamanderError
 from salamander_rt.realtime import use_realtime_priority
+from salamander_rt.sim.terrain import Ground
 
 if TYPE_CHECKING:
     from salamander_rt.mocap.natnet_source import NatNetSource
@@ -43,10 +44,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         )
     options: dict[str, object] = {}
     if args.backend == "sim":
-        from salamander_rt.sim.terrain import terrain_preset
         from salamander_rt.sim.twin import Twin
 
-        twin = Twin(calibration, terrain_preset(args.terrain))
+        twin = Twin(calibration, Ground(args.terrain, args.seed).preset)
         twin.set_terrain_seed(args.seed)
         options = {"spine_locked": spine.locks_spine, "seed": args.seed, "twin": twin}
     elif args.backend == "dynamixel":
@@ -65,7 +65,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             args.backend,
             args.spine,
             clock.now(),
-            {"duration_s": str(args.duration), "terrain": args.terrain},
+            {"duration_s": str(args.duration), "terrain": args.terrain, "seed": str(args.seed)},
             lossless=isinstance(clock, SimClock),
             policy=policy.describe() if policy is not None else None,
         )
@@ -74,7 +74,12 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"logging to {path}")
         if mocap is not None:
             mocap.events = recorder.event
-    viewer = start_live_view(args.rerun, calibration, lossless=isinstance(clock, SimClock)) if args.rerun else None
+    ground = Ground(args.terrain, args.seed)
+    viewer = (
+        start_live_view(args.rerun, calibration, lossless=isinstance(clock, SimClock), ground=ground)
+        if args.rerun
+        else None
+    )
     sinks = [s for s in (recorder, viewer) if s is not None]
     observers = [s.put for s in sinks]
     events = fan_out([s.event for s in sinks]) if sinks else None

@@ -12,6 +12,7 @@ from salamander_rt.config import Calibration
 from salamander_rt.errors import SalamanderError
 
 if TYPE_CHECKING:
+    from salamander_rt.sim.terrain import Ground
     from salamander_rt.viz.compare import GapMetrics
     from salamander_rt.viz.live import LiveViewer
     from salamander_rt.viz.recording import Sink
@@ -53,11 +54,13 @@ def add_viz_parsers(sub: argparse._SubParsersAction) -> None:  # type: ignore[ty
     compare.add_argument("--json", type=Path, default=None, metavar="PATH", help="also write the gap metrics as JSON")
 
 
-def start_live_view(sink: Sink, calibration: Calibration, *, lossless: bool) -> LiveViewer:
+def start_live_view(
+    sink: Sink, calibration: Calibration, *, lossless: bool, ground: Ground | None = None
+) -> LiveViewer:
     """The ``--rerun`` viewer; ``lossless`` for lock-step runs (simulated time, waiting costs nothing)."""
     from salamander_rt.viz.live import LiveViewer
 
-    viewer = LiveViewer(calibration, sink, lossless=lossless)
+    viewer = LiveViewer(calibration, sink, lossless=lossless, ground=ground)
     print(f"rerun: live view to {sink.kind} {sink.target}".rstrip())
     return viewer
 

@@ -224,3 +224,24 @@ def test_live_view_over_grpc_to_a_running_receiver(tmp_path: Path) -> None:
         rows, _, _ = read_rrd(out)
     assert rows["/real/robot/front"] == rows["/real/joints/spine/angle"] == round(3.0 / 0.01)
     assert rows["/real/events"] == 5
+
+
+def test_rough_terrain_is_in_the_live_and_replayed_scene_and_in_compare(tmp_path: Path) -> None:
+    live = tmp_path / "live.rrd"
+    done = run_cli(
+        "run", "--spine", "sine", "--terrain", "easy", "--seed", "4", "--duration", "2", "--log", str(tmp_path),
+        "--rerun", f"save:{live}",
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    [mcap] = tmp_path.glob("*.mcap")
+    replay = tmp_path / "replay.rrd"
+    assert run_cli("replay", str(mcap), "--save", str(replay)).returncode == 0
+    for rrd in (live, replay):
+        _, columns, static = read_rrd(rrd)
+        assert "/world/terrain" in static and "Mesh3D:vertex_positions" in columns["/world/terrain"]
+    gaps = tmp_path / "gaps.json"
+    assert run_cli("compare", str(mcap), "--json", str(gaps)).returncode == 0
+    import json
+
+    # the twin is driven on the same seeded ground: the gap stays as small as on flat ground
+    assert json.loads(gaps.read_text())["angle_rms_mean_rad"] < 0.005  # 0.3°; 0.1° measured on hard ground

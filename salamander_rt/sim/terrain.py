@@ -27,6 +27,22 @@ TERRAINS = ("flat", "easy", "hard")
 
 
 @dataclass(frozen=True)
+class Ground:
+    """The ground of one run: a preset name and the seed its heights were drawn from."""
+
+    terrain: str = "flat"
+    seed: int = 0
+
+    @property
+    def preset(self) -> TerrainPreset | None:
+        return terrain_preset(self.terrain)
+
+    def heights_m(self) -> NDArray[np.float64] | None:
+        preset = self.preset
+        return None if preset is None else heightfield(preset, self.seed)
+
+
+@dataclass(frozen=True)
 class TerrainPreset:
     name: str
     height_m: float

@@ -41,9 +41,11 @@ from salamander_rt.errors import SalamanderError
 from salamander_rt.record.reader import RawLog, read_series
 from salamander_rt.record.series import RunSeries
 from salamander_rt.sim.kinematics import Kinematics
+from salamander_rt.sim.terrain import Ground
+from salamander_rt.sim.twin import Twin
 from salamander_rt.viz.blueprint import compare_blueprint
 from salamander_rt.viz.builder import REAL, SIM
-from salamander_rt.viz.recording import Sink, calibration_from_log, close_recording, open_recording
+from salamander_rt.viz.recording import Sink, calibration_from_log, close_recording, ground_of_log, open_recording
 from salamander_rt.viz.replay import log_run, log_static_scene
 
 F64 = NDArray[np.float64]
@@ -99,7 +101,9 @@ def _quat_mul(a: F64, b: F64) -> F64:
     )
 
 
-def simulate_open_loop(real: RunSeries, calibration: Calibration, *, locked: bool) -> RunSeries:
+def simulate_open_loop(
+    real: RunSeries, calibration: Calibration, *, locked: bool, ground: Ground | None = None
+) -> RunSeries:
     """The twin's answer to the logged commands, sampled at the logged tick times.
 
     Its torso track is moved (in the ground plane: translation and heading) to start where the real
@@ -107,7 +111,10 @@ def simulate_open_loop(real: RunSeries, calibration: Calibration, *, locked: boo
     n = len(real)
     if n == 0:
         raise SalamanderError("the log has no ticks to compare")
-    backend = SimBackend(calibration, spine_locked=locked, initial_noise_rad=0.0)
+    ground = ground or Ground()
+    twin = Twin(calibration, ground.preset)
+    twin.set_terrain_seed(ground.seed)
+    backend = SimBackend(calibration, spine_locked=locked, initial_noise_rad=0.0, twin=twin)
     period = calibration.robot.control_period_s
     shape = (n, len(real.joint_names))
     position, velocity, load = np.empty(shape), np.empty(shape), np.empty(shape)
@@ -189,13 +196,14 @@ def compare(path: Path, *, twin_config: Path | None = None, sink: Sink | None = 
     not the one in the log, which is what is being checked)."""
     real, raw = read_series(path)
     calibration = calibration_from_log(raw, twin_config or _nominal_twin())
-    sim = simulate_open_loop(real, calibration, locked=spine_locked(raw, calibration))
+    ground = ground_of_log(raw)
+    sim = simulate_open_loop(real, calibration, locked=spine_locked(raw, calibration), ground=ground)
     metrics = gap_metrics(real, sim)
     if sink is not None:
         kinematics = Kinematics(calibration)
         rec = open_recording(sink, compare_blueprint(real.joint_names), recording_id=f"compare-{path.stem}")
         try:
-            log_static_scene(rec, calibration, kinematics, (REAL, SIM))
+            log_static_scene(rec, calibration, kinematics, (REAL, SIM), ground)
             log_run(rec, real, calibration, kinematics, REAL)
             log_run(rec, sim, calibration, kinematics, SIM)
         finally:

@@ -30,6 +30,7 @@ from salamander_rt.record.recorder import LOG_INFO
 from salamander_rt.record.series import RUN_PHASES, series_from_rows, tick_row
 from salamander_rt.record.tick import TickRecord
 from salamander_rt.sim.kinematics import Kinematics
+from salamander_rt.sim.terrain import Ground
 from salamander_rt.viz.blueprint import run_blueprint
 from salamander_rt.viz.builder import REAL, log_series, log_torso_path
 from salamander_rt.viz.recording import Sink, close_recording, open_recording
@@ -58,6 +59,7 @@ class LiveViewer:
         max_batch: int = 2000,
         queue_size: int = DEFAULT_QUEUE,
         lossless: bool = False,
+        ground: Ground | None = None,
     ) -> None:
         self.lossless = lossless
         self.dropped = 0
@@ -65,7 +67,7 @@ class LiveViewer:
         self._queue: Any = context.Queue(maxsize=queue_size)
         self._process = context.Process(
             target=_viewer_main,
-            args=(calibration, sink, self._queue, batch_s, max_batch),
+            args=(calibration, sink, self._queue, batch_s, max_batch, ground or Ground()),
             name="rerun-viewer",
             daemon=True,
         )
@@ -116,9 +118,11 @@ class LiveViewer:
             log.warning("live view process ended with exit code %s", self._process.exitcode)
 
 
-def _viewer_main(calibration: Calibration, sink: Sink, rows: Any, batch_s: float, max_batch: int) -> None:
+def _viewer_main(
+    calibration: Calibration, sink: Sink, rows: Any, batch_s: float, max_batch: int, ground: Ground
+) -> None:
     """The viewer process: batch what arrives, send each batch, flush at the stop marker."""
-    view = LiveView(calibration, sink)
+    view = LiveView(calibration, sink, ground)
     batch: list[NDArray[np.float64]] = []
     events: list[tuple[float, int, str]] = []
     next_send = time.monotonic() + batch_s
@@ -151,7 +155,7 @@ def _viewer_main(calibration: Calibration, sink: Sink, rows: Any, batch_s: float
 class LiveView:
     """Turns batches of tick rows into the run view (inside the viewer process)."""
 
-    def __init__(self, calibration: Calibration, sink: Sink) -> None:
+    def __init__(self, calibration: Calibration, sink: Sink, ground: Ground | None = None) -> None:
         self.calibration = calibration
         self._kinematics = Kinematics(calibration)
         gait = GaitParams.from_config(calibration.robot.gait)
@@ -163,7 +167,7 @@ class LiveView:
         self._first_torso_m: NDArray[np.float64] | None = None
         self._trail: list[NDArray[np.float64]] = []
         self._rec = open_recording(sink, run_blueprint(self._names))
-        log_static_scene(self._rec, calibration, self._kinematics, (REAL,))
+        log_static_scene(self._rec, calibration, self._kinematics, (REAL,), ground)
 
     def send(self, rows: NDArray[np.float64], events: list[tuple[float, int, str]]) -> None:
         rows = rows.reshape(len(rows), -1)

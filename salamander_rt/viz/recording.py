@@ -12,6 +12,7 @@ import rerun.blueprint as rrb
 from salamander_rt.config import Calibration, load_calibration, load_robot, load_twin
 from salamander_rt.errors import SalamanderError
 from salamander_rt.record.reader import RawLog
+from salamander_rt.sim.terrain import Ground
 
 APP_ID = "salamander-rt"
 
@@ -57,6 +58,15 @@ def close_recording(rec: rr.RecordingStream) -> None:
     """Flush everything to the sink (the ``.rrd`` is complete when this returns)."""
     rec.flush()
     rec.disconnect()
+
+
+def ground_of_log(raw: RawLog) -> Ground:
+    """The ground the run walked on (``run`` metadata ``terrain`` and ``seed``; flat if absent)."""
+    run = raw.metadata.get("run", {})
+    try:
+        return Ground(run.get("terrain", "flat"), int(run.get("seed", "0")))
+    except ValueError:
+        return Ground()
 
 
 def calibration_from_log(raw: RawLog, twin_config: Path | None = None) -> Calibration:

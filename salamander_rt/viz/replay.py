@@ -13,9 +13,10 @@ from salamander_rt.record.reader import read_series
 from salamander_rt.record.series import RunSeries
 from salamander_rt.sim.kinematics import Kinematics
 from salamander_rt.sim.mjcf import standing_height_m
+from salamander_rt.sim.terrain import Ground
 from salamander_rt.viz.blueprint import run_blueprint
 from salamander_rt.viz.builder import REAL, log_series, log_styles, log_torso_path
-from salamander_rt.viz.recording import Sink, calibration_from_log, close_recording, open_recording
+from salamander_rt.viz.recording import Sink, calibration_from_log, close_recording, ground_of_log, open_recording
 from salamander_rt.viz.scene import log_robot_geometry, log_world, robot_geometry
 
 log = logging.getLogger(__name__)
@@ -30,10 +31,14 @@ class ReplaySummary:
 
 
 def log_static_scene(
-    rec: rr.RecordingStream, calibration: Calibration, kinematics: Kinematics, sources: tuple[str, ...]
+    rec: rr.RecordingStream,
+    calibration: Calibration,
+    kinematics: Kinematics,
+    sources: tuple[str, ...],
+    ground: Ground | None = None,
 ) -> None:
-    """World, robot shapes and series styles for each source (``real``, ``sim``)."""
-    log_world(rec, calibration)
+    """World (with the run's ground), robot shapes and series styles for each source (``real``, ``sim``)."""
+    log_world(rec, calibration, ground)
     geometry = robot_geometry(kinematics.model)
     for src in sources:
         log_robot_geometry(rec, src, geometry, tint=(255, 127, 14, 140) if src != REAL else None)
@@ -61,7 +66,7 @@ def replay(path: Path, sink: Sink, start_s: float | None = None, end_s: float | 
     kinematics = Kinematics(calibration)
     rec = open_recording(sink, run_blueprint(series.joint_names), recording_id=path.stem)
     try:
-        log_static_scene(rec, calibration, kinematics, (REAL,))
+        log_static_scene(rec, calibration, kinematics, (REAL,), ground_of_log(raw))
         log_run(rec, series, calibration, kinematics, REAL)
     finally:
         close_recording(rec)

@@ -17,6 +17,7 @@ import rerun as rr
 from numpy.typing import NDArray
 
 from salamander_rt.config import Calibration
+from salamander_rt.sim.terrain import Ground
 
 F64 = NDArray[np.float64]
 Rgba = tuple[int, int, int, int]
@@ -118,20 +119,43 @@ def log_robot_geometry(
             )
 
 
-def log_world(rec: rr.RecordingStream, calibration: Calibration) -> None:
-    """``/world/floor`` (flat terrain, the twin's only terrain so far) and ``/world/target`` (the ball)."""
+def terrain_mesh(ground: Ground, every: int = 2) -> rr.Mesh3D | None:
+    """The run's heightfield as a triangle mesh (every ``every``-th cell), coloured by height."""
+    preset, heights = ground.preset, ground.heights_m()
+    if preset is None or heights is None:
+        return None
+    z = heights[::every, ::every]
+    rows, cols = z.shape
+    y = np.linspace(-preset.half_size_m[1], preset.half_size_m[1], heights.shape[0])[::every]
+    x = np.linspace(-preset.half_size_m[0], preset.half_size_m[0], heights.shape[1])[::every] + preset.centre_x_m
+    grid_x, grid_y = np.meshgrid(x, y)
+    vertices = np.stack([grid_x.ravel(), grid_y.ravel(), z.ravel()], axis=1)
+    index = np.arange(rows * cols).reshape(rows, cols)
+    a, b, c, d = index[:-1, :-1].ravel(), index[:-1, 1:].ravel(), index[1:, :-1].ravel(), index[1:, 1:].ravel()
+    triangles = np.concatenate([np.stack([a, b, d], 1), np.stack([a, d, c], 1)])
+    shade = (z.ravel() / max(preset.height_m, 1e-9))[:, None]
+    colours = (np.array([150, 135, 110]) + shade * np.array([90, 85, 70])).astype(np.uint8)
+    return rr.Mesh3D(vertex_positions=vertices, triangle_indices=triangles, vertex_colors=colours)
+
+
+def log_world(rec: rr.RecordingStream, calibration: Calibration, ground: Ground | None = None) -> None:
+    """``/world/floor``, ``/world/terrain`` (the heightfield, if the run had one) and ``/world/target``."""
     twin = calibration.twin
     rec.log("/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-    rec.log(
-        "/world/floor",
-        rr.Boxes3D(
-            half_sizes=[[1.5, 0.6, 0.001]],
-            centers=[[1.0, 0.0, -0.001]],
-            colors=[(205, 205, 205, 255)],
-            fill_mode="solid",
-        ),
-        static=True,
-    )
+    mesh = terrain_mesh(ground or Ground())
+    if mesh is not None:  # the heightfield covers the floor under the walk (a floor box would z-fight it)
+        rec.log("/world/terrain", mesh, static=True)
+    else:
+        rec.log(
+            "/world/floor",
+            rr.Boxes3D(
+                half_sizes=[[1.5, 0.6, 0.001]],
+                centers=[[1.0, 0.0, -0.001]],
+                colors=[(205, 205, 205, 255)],
+                fill_mode="solid",
+            ),
+            static=True,
+        )
     rec.log(
         "/world/target",
         rr.Ellipsoids3D(
