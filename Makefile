@@ -19,8 +19,8 @@ install: $(STAMP)
 demo: install
 	$(BIN)/salamander-rt run --backend sim --spine off --duration 24 --json logs/demo-spine-off.json
 	$(BIN)/salamander-rt run --backend sim --spine sine --duration 24 --json logs/demo-spine-sine.json
-	@# the hybrid gait (Hildebrand legs + spine; sine until the ONNX policy lands) with the live view saved
-	rm -rf logs/demo && $(BIN)/salamander-rt run --backend sim --spine sine --duration 24 --log logs/demo \
+	@# the hybrid gait (Hildebrand legs + the learned ONNX spine policy) with the live view saved
+	rm -rf logs/demo && $(BIN)/salamander-rt run --backend sim --spine policy --duration 24 --log logs/demo \
 		--rerun save:logs/demo/live.rrd --json logs/demo/metrics.json
 	$(BIN)/salamander-rt replay logs/demo/*-sim.mcap --save logs/demo/replay.rrd
 	$(BIN)/salamander-rt compare logs/demo/*-sim.mcap --save logs/demo/compare.rrd --json logs/demo/gaps.json

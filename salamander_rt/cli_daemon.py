@@ -98,10 +98,8 @@ def cmd_daemon(args: argparse.Namespace) -> int:
             args.spine,
             clock.now(),
             {"mode": "daemon"},
-            policy=policy.describe() if policy is not None else None,
+            policy=policy,
         )
-        if policy is not None:
-            policy.events = recorder.event
         print(f"logging to {path}")
     record_event = recorder.event if recorder is not None else None
 

@@ -44,7 +44,7 @@ def add_policy_commands(sub: argparse._SubParsersAction) -> dict[str, Callable[[
     train.add_argument(
         "--validation-episodes",
         type=int,
-        default=8,
+        default=16,
         metavar="N",
         help="walks to the goal per learning-curve point, for the success rate that picks the exported policy",
     )

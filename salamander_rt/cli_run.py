@@ -67,10 +67,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             clock.now(),
             {"duration_s": str(args.duration), "terrain": args.terrain, "seed": str(args.seed)},
             lossless=isinstance(clock, SimClock),
-            policy=policy.describe() if policy is not None else None,
+            policy=policy,
         )
-        if policy is not None:
-            policy.events = recorder.event
         print(f"logging to {path}")
         if mocap is not None:
             mocap.events = recorder.event

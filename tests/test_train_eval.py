@@ -154,3 +154,9 @@ def test_eval_stamps_its_results_into_the_policy(trained: Path, tmp_path: Path) 
     evaluation = OnnxPolicy(policy, CAL.robot, (2.0, 0.0)).metadata["evaluation"]
     flat = evaluation["flat"]  # type: ignore[index]
     assert flat["episodes"] == 1 and "displacement_24s_m" in flat and "--stamp-policy" in flat["command"]
+
+
+def test_daemon_refuses_a_bad_policy_before_arming(tmp_path: Path) -> None:
+    bad = write_policy(tmp_path / "bad.onnx", obs_size=12)
+    done = _cli("daemon", "--backend", "sim", "--spine", "policy", "--policy", str(bad), "--socket", str(tmp_path / "s"))
+    assert done.returncode == 2 and "obs shape" in done.stderr and "Traceback" not in done.stderr

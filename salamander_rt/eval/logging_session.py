@@ -11,6 +11,7 @@ from pathlib import Path
 from salamander_rt import __version__
 from salamander_rt.config import Calibration
 from salamander_rt.control.gait import GaitParams, stance_mask
+from salamander_rt.control.policy import OnnxPolicy
 from salamander_rt.record.recorder import Recorder
 from salamander_rt.sim.kinematics import Kinematics
 from salamander_rt.sim.urdf import build_urdf
@@ -72,17 +73,22 @@ def open_recorder(
     extra: dict[str, str],
     *,
     lossless: bool = False,
-    policy: dict[str, str] | None = None,
+    policy: OnnxPolicy | None = None,
 ) -> Recorder:
+    """The run's recorder; a ``policy`` is described in the ``policy`` metadata record and its
+    faults go to ``/events``."""
     path.parent.mkdir(parents=True, exist_ok=True)
     gait = GaitParams.from_config(calibration.robot.gait)
-    return Recorder(
+    recorder = Recorder(
         path,
         calibration.robot,
         clock_now_s=clock_now_s,
-        metadata=run_metadata(calibration, backend_name, spine_name, extra, policy),
+        metadata=run_metadata(calibration, backend_name, spine_name, extra, policy.describe() if policy else None),
         robot_description=build_urdf(calibration),
         stance=lambda phase: [bool(s) for s in stance_mask(phase, gait)],
         kinematics=Kinematics(calibration).frames,
         lossless=lossless,
     )
+    if policy is not None:
+        policy.events = recorder.event
+    return recorder

@@ -7,11 +7,10 @@ term        default  meaning (per policy step)
 ``Δd``      w2 = 150 decrease of the torso's distance to the target (m)
 ``Δy``      w3 = 5   ``−|y − y_target|``: the torso's lateral deviation from the line to the target
                      (m), *always ≤ 0* — a penalty on lateral drift. The paper names the term for
-                     stability without its sign or form. We first used the per-step change
-                     ``|y_prev| − |y|``; that is potential-based shaping, which leaves the optimal
-                     policy unchanged, and it did: 40 k steps gave 1.9 × speed but DY 0.125 m,
-                     0 % success (docs/results.md). Penalising the deviation itself, at the
-                     paper's weight, is what makes the policy hold the line
+                     stability without its sign or form. The per-step change ``|y_prev| − |y|`` is
+                     potential-based shaping, which leaves the optimal policy unchanged; trained
+                     with it the policy drifted (10 % success). The shipped policy uses
+                     ``--reward lateral=80`` (docs/policy.md has the sweep)
 ``C``       w4 = 0.1 control cost ``−‖a‖²`` of the normalised action (each entry in −1…1)
 ``H``       0        constant healthy reward per step (the paper does not give its value)
 ==========  =======  ======================================================================

@@ -72,7 +72,7 @@ class TrainConfig:
     sac: dict[str, float] = field(default_factory=dict)
     """Overrides of the paper's hyperparameters (keys of ``PAPER_SAC``)."""
     eval_every: int = 5000
-    validation_episodes: int = 8
+    validation_episodes: int = 16
     checkpoint_every: int = 20_000
 
     def method_spec(self) -> Method:
