@@ -158,5 +158,7 @@ def test_eval_stamps_its_results_into_the_policy(trained: Path, tmp_path: Path) 
 
 def test_daemon_refuses_a_bad_policy_before_arming(tmp_path: Path) -> None:
     bad = write_policy(tmp_path / "bad.onnx", obs_size=12)
-    done = _cli("daemon", "--backend", "sim", "--spine", "policy", "--policy", str(bad), "--socket", str(tmp_path / "s"))
+    done = _cli(
+        "daemon", "--backend", "sim", "--spine", "policy", "--policy", str(bad), "--socket", str(tmp_path / "s")
+    )
     assert done.returncode == 2 and "obs shape" in done.stderr and "Traceback" not in done.stderr

@@ -115,7 +115,9 @@ class ObservationBuilder:
     def reset(self) -> None:
         self._previous = None
 
-    def observe(self, tick: SpineInput) -> NDArray[np.float32]:
+    def observe(self, tick: SpineInput, out: NDArray[np.float32] | None = None) -> NDArray[np.float32]:
+        """The observation of ``tick``; written into ``out`` (float32, ``(size,)``) when given, so the
+        loop's policy call allocates nothing."""
         raw, n = self._raw, self._joints
         raw[:] = 0.0
         raw[0:n] = tick.frame.position_rad
@@ -131,8 +133,12 @@ class ObservationBuilder:
         else:
             self._previous = None
             raw[base] = self._offset[base]  # normalises to 0 like the other missing mocap entries
-        normalised: NDArray[np.float32] = ((raw - self._offset) * self._inv_scale).astype(np.float32)
-        return normalised
+        np.subtract(raw, self._offset, out=raw)
+        np.multiply(raw, self._inv_scale, out=raw)
+        if out is None:
+            return raw.astype(np.float32)
+        out[:] = raw
+        return out
 
     def _torso(self, raw: NDArray[np.float64], base: int, mocap: MocapPose) -> None:
         roll, pitch, yaw = roll_pitch_yaw(mocap.quaternion_wxyz)

@@ -86,6 +86,8 @@ class OnnxPolicy:
         self._check_io()
         self._check_action(robot)
         self.decimation = self._check_rate(robot.control_rate_hz)
+        self._low_ok = (self.low - BOUND_TOLERANCE_RAD).tolist()
+        self._high_ok = (self.high + BOUND_TOLERANCE_RAD).tolist()
         self.events = events
         self.faults = 0
         self._calls = 0
@@ -177,17 +179,14 @@ class OnnxPolicy:
         """The action for this tick (rad, ``action_joints`` order): a new decision every
         ``decimation`` calls, else the last one."""
         if self._calls % self.decimation == 0:
-            self._obs[0] = self.builder.observe(tick)
+            self.builder.observe(tick, self._obs[0])
             self.session.run_with_iobinding(self._binding)
-            out = self._out[0]
-            if (
-                np.isfinite(out).all()
-                and (out >= self.low - BOUND_TOLERANCE_RAD).all()
-                and (out <= self.high + BOUND_TOLERANCE_RAD).all()
-            ):
-                self.action[:] = out
+            values = self._out[0].tolist()
+            # a NaN fails both comparisons, an infinity one: this also checks finiteness
+            if all(lo <= v <= hi for v, lo, hi in zip(values, self._low_ok, self._high_ok, strict=True)):
+                self.action[:] = values
             else:
-                self._fault(tick.frame.stamp_s, out)
+                self._fault(tick.frame.stamp_s, self._out[0])
         self._calls += 1
         return self.action
 
