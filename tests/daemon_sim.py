@@ -15,7 +15,7 @@ from salamander_rt.backends.frames import JointCommand, SensorFrame
 from salamander_rt.backends.sim import SimBackend
 from salamander_rt.config import Calibration
 from salamander_rt.config_daemon import DaemonConfig
-from salamander_rt.control.spine import OffSpine
+from salamander_rt.control.spine import OffSpine, SpineController
 from salamander_rt.control.supervisor import Supervisor
 from salamander_rt.mocap.base import MocapPose, MocapSource
 from salamander_rt.record.tick import TickRecord
@@ -108,6 +108,7 @@ def running_daemon(
     mocap: MocapSource | None = None,
     clock: MonotonicClock | None = None,
     autostart: bool = False,
+    spine: SpineController | None = None,
 ) -> Iterator[Running]:
     calib = fast_calibration(calibration, **(safety or {}))
     robot = calib.robot
@@ -119,7 +120,7 @@ def running_daemon(
         backend,
         clock or MonotonicClock(),
         robot,
-        OffSpine(),
+        spine or OffSpine(),
         mocap=mocap,
         safety=supervisor,
         observer=records.append,

@@ -162,3 +162,21 @@ def test_real_time_settings_degrade_with_a_warning(caplog: pytest.LogCaptureFixt
     warnings = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
     assert any("CPU affinity (4096,) for the control thread not possible" in w for w in warnings), warnings
     assert any("SCHED_FIFO 1000 for the control thread not permitted" in w for w in warnings), warnings
+
+
+def test_set_target_steers_a_policy_spine_and_is_refused_without_one(calibration: Calibration, tmp_path: Path) -> None:
+    from salamander_rt.control.policy import OnnxPolicy, PolicySpine
+    from tests.policy_models import write_policy
+
+    with running_daemon(calibration) as run:
+        refused = run.send("set", key="target_x_m", value=3.0)
+        assert not refused["ok"] and "has no target" in refused["error"] and refused["target_xy_m"] is None
+    policy = OnnxPolicy(write_policy(tmp_path / "p.onnx"), calibration.robot, (2.0, 0.0))
+    with running_daemon(calibration, spine=PolicySpine(policy)) as run:
+        run.send("arm")
+        run.send("walk")
+        reply = run.send("set", key="target_y_m", value=0.5)  # allowed while walking
+        assert reply["ok"] and tuple(reply["target_xy_m"]) == (2.0, 0.5)
+        assert policy.builder.target_xy_m == (2.0, 0.5)
+        far = run.send("set", key="target_x_m", value=99.0)
+        assert not far["ok"] and "out of range" in far["error"] and tuple(far["target_xy_m"]) == (2.0, 0.5)

@@ -228,6 +228,13 @@ class PolicySpine(SpineController):
     def reset(self) -> None:
         self.policy.reset()
 
+    @property
+    def target_xy_m(self) -> tuple[float, float] | None:
+        return self.policy.builder.target_xy_m
+
+    def set_target(self, target_xy_m: tuple[float, float]) -> None:
+        self.policy.builder.target_xy_m = target_xy_m
+
 
 class PolicyTargets(JointTargets):
     """A pure-RL policy driving ``action_joints`` (legs, or legs and spine)."""

@@ -44,6 +44,14 @@ class SpineController(ABC):
     def reset(self) -> None:  # noqa: B027 - optional hook
         """A new walk begins; stateless controllers have nothing to forget."""
 
+    @property
+    def target_xy_m(self) -> tuple[float, float] | None:
+        """Where the controller steers (mocap frame, m); ``None`` if it does not steer."""
+        return None
+
+    def set_target(self, target_xy_m: tuple[float, float]) -> None:
+        raise NotImplementedError(f"the {self.name} spine has no target")
+
 
 class JointTargets(ABC):
     """Overrides the walking targets of ``joint_names`` after gait and spine (the pure-RL baselines,

@@ -57,6 +57,10 @@ SETTABLE = {
 }
 """Gait parameters ``set`` may change (exclusive lower bound for frequency and duty factor)."""
 
+TARGET_KEYS = {"target_x_m": 0, "target_y_m": 1}
+TARGET_RANGE_M = 20.0
+"""``set target_x_m=…`` / ``target_y_m=…``: where the policy spine steers (mocap frame, m); any time."""
+
 COMMANDS = ("status", "arm", "walk", "stop", "disarm", "set")
 
 
@@ -272,11 +276,13 @@ class Daemon:
         return {"ok": False, "error": problem, **self.status()}
 
     def _set(self, key: object, value: object) -> str | None:
-        if key not in SETTABLE:
-            return f"cannot set {key!r}; settable: {', '.join(SETTABLE)}"
+        if key not in SETTABLE and key not in TARGET_KEYS:
+            return f"cannot set {key!r}; settable: {', '.join([*SETTABLE, *TARGET_KEYS])}"
         assert isinstance(key, str)
         if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
             return f"{key} = {value!r} is not a number"
+        if key in TARGET_KEYS:
+            return self._set_target(key, float(value))
         low, high = SETTABLE[key]
         exclusive = key in ("frequency_hz", "duty_factor")
         if value > high or value < low or (exclusive and value == low):
@@ -285,6 +291,18 @@ class Daemon:
             return f"cannot change {key} while walking (the gait phase would jump); send stop first"
         self.loop.gait = dataclasses.replace(self.loop.gait, **{key: float(value)})
         self._event(LOG_INFO, f"set {key} = {value}")
+        return None
+
+    def _set_target(self, key: str, value_m: float) -> str | None:
+        if abs(value_m) > TARGET_RANGE_M:
+            return f"{key} = {value_m!r} is out of range; allowed: |value| ≤ {TARGET_RANGE_M:g} m"
+        target = self.loop.spine.target_xy_m
+        if target is None:
+            return f"the {self.loop.spine.name} spine has no target; only --spine policy steers to one"
+        xy = list(target)
+        xy[TARGET_KEYS[key]] = value_m
+        self.loop.spine.set_target((xy[0], xy[1]))
+        self._event(LOG_INFO, f"set {key} = {value_m}")
         return None
 
     def status(self) -> dict[str, Any]:
@@ -298,6 +316,7 @@ class Daemon:
             "trips": self.supervisor.trip_count,
             "last_trip": trip.text() if trip is not None else None,
             "gait": {k: getattr(self.loop.gait, k) for k in SETTABLE},
+            "target_xy_m": self.loop.spine.target_xy_m,
         }
 
     # -- transitions ---------------------------------------------------------------------------------
