@@ -34,6 +34,7 @@ bench: install
 	$(BIN)/python bench/bus_time.py
 	$(BIN)/python bench/logging_cost.py
 	$(BIN)/python bench/replay_speed.py
+	$(BIN)/python bench/policy_inference.py
 
 lint: install
 	$(BIN)/ruff check salamander_rt tests bench scripts

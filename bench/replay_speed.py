@@ -45,7 +45,8 @@ def main() -> None:
         summary = replay(path, Sink("save", str(out)))
         total_s = time.perf_counter() - started
         size_mb = out.stat().st_size / 1e6
-    print(f"{path.name}: {summary.ticks} ticks ({summary.duration_s:.0f} s), {path.stat().st_size / 1e6:.1f} MB MCAP")
+        mcap_mb = path.stat().st_size / 1e6  # inside the block: the temporary folder goes with it
+    print(f"{path.name}: {summary.ticks} ticks ({summary.duration_s:.0f} s), {mcap_mb:.1f} MB MCAP")
     print(f"  read the MCAP into arrays  {read_s:6.2f} s")
     print(f"  whole replay to .rrd       {total_s:6.2f} s   ({size_mb:.1f} MB)")
     ratio, speed = GOAL_S / total_s, summary.duration_s / total_s
