@@ -79,3 +79,25 @@ def test_the_udev_rule_names_the_u2d2_for_systemd() -> None:
         'ENV{ID_MM_DEVICE_IGNORE}="1"',
     ):
         assert part in rule
+
+
+MDWE_RUN = """
+import ctypes, sys
+libc = ctypes.CDLL(None, use_errno=True)
+if libc.prctl(65, 1, 0, 0, 0) != 0:  # PR_SET_MDWE, PR_MDWE_REFUSE_EXEC_GAIN (Linux >= 6.3)
+    sys.exit(77)
+from salamander_rt.cli import main
+sys.exit(main(["run", "--spine", "policy", "--duration", "1", "--no-log"]))
+"""
+
+
+def test_the_policy_runs_under_memory_deny_write_execute() -> None:
+    """The unit sets MemoryDenyWriteExecute=yes; the kernel's own MDWE (the same rule: no memory that
+    was writable becomes executable) stands in for it, with onnxruntime and MuJoCo loaded."""
+    import sys
+
+    done = subprocess.run([sys.executable, "-c", MDWE_RUN], capture_output=True, text=True, timeout=120)
+    if done.returncode == 77:
+        pytest.skip("this kernel has no PR_SET_MDWE")
+    assert done.returncode == 0, done.stderr
+    assert "forward displacement" in done.stdout
