@@ -4,6 +4,7 @@ ROS 2 decoder. No viewer and no GPU: screenshots are a docs script (`scripts/ren
 
 from __future__ import annotations
 
+import subprocess
 from collections import defaultdict
 from pathlib import Path
 
@@ -191,13 +192,31 @@ def test_replay_of_an_unfinished_log(logged: tuple[Path, Path], tmp_path: Path) 
     assert rows["/real/robot/front"] == rows["/real/joints/spine/angle"] == len(series)
 
 
+def _stop_receiver(server: subprocess.Popen[str]) -> None:
+    """SIGINT to the whole group (the wrapper leaves its native child otherwise); once in a full-suite
+    run the receiver sat on the first one past 30 s, so ask again before forcing it."""
+    import os
+    import signal
+
+    for sig, wait_s in ((signal.SIGINT, 15.0), (signal.SIGINT, 15.0), (signal.SIGTERM, 10.0)):
+        try:
+            os.killpg(server.pid, sig)
+        except ProcessLookupError:  # already gone
+            server.communicate()
+            return
+        try:
+            server.communicate(timeout=wait_s)
+            return
+        except subprocess.TimeoutExpired:
+            continue
+    os.killpg(server.pid, signal.SIGKILL)
+    server.communicate()
+
+
 def test_live_view_over_grpc_to_a_running_receiver(tmp_path: Path) -> None:
     """``--rerun connect:URL``: a ``rerun --save`` receiver (a gRPC server, no viewer, no GPU) gets
     every tick."""
-    import os
-    import signal
     import socket
-    import subprocess
     import warnings
 
     from tests.test_recorder import RERUN
@@ -217,8 +236,7 @@ def test_live_view_over_grpc_to_a_running_receiver(tmp_path: Path) -> None:
         done = run_cli("run", "--backend", "sim", "--duration", "2", "--no-log", "--rerun", f"connect:{url}")
         assert done.returncode == 0, done.stderr
     finally:
-        os.killpg(server.pid, signal.SIGINT)  # the wrapper leaves its native child otherwise
-        server.communicate(timeout=30)
+        _stop_receiver(server)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # a streamed .rrd has no footer; the streaming read is fine
         rows, _, _ = read_rrd(out)
