@@ -47,6 +47,15 @@ DEFAULT_POLICY = Path(__file__).resolve().parents[2] / "policies" / "spine_sac.o
 EventSink = Callable[[float, int, str], None]
 
 
+def ticks_per_decision(control_rate_hz: float, policy_rate_hz: float) -> int | None:
+    """Control ticks per policy decision, or ``None`` if the policy rate does not divide the control rate."""
+    if not policy_rate_hz > 0:
+        return None
+    ratio = control_rate_hz / policy_rate_hz
+    n = round(ratio)
+    return n if n >= 1 and abs(ratio - n) <= 1e-9 else None
+
+
 def metadata_key(name: str) -> str:
     return METADATA_PREFIX + name
 
@@ -165,14 +174,14 @@ class OnnxPolicy:
 
     def _check_rate(self, control_rate_hz: float) -> int:
         rate = float(self.metadata["policy_rate_hz"])  # type: ignore[arg-type]
-        ratio = control_rate_hz / rate if rate > 0 else 0.0
-        if rate <= 0 or abs(ratio - round(ratio)) > 1e-9:
+        decimation = ticks_per_decision(control_rate_hz, rate)
+        if decimation is None:
             raise _refuse(
                 self.path,
                 "metadata policy_rate_hz",
                 f"{rate:g} Hz does not divide the control rate {control_rate_hz:g} Hz",
             )
-        return round(ratio)
+        return decimation
 
     # -- the tick --------------------------------------------------------------------------------
     def decide(self, tick: SpineInput) -> NDArray[np.float64]:

@@ -21,6 +21,8 @@ from salamander_rt.runtime.clock import SimClock
 from salamander_rt.runtime.loop import ControlLoop
 from salamander_rt.sim.twin import Twin
 
+FALL_TILT_RAD = 0.8
+"""A torso tilted further than this from upright has fallen: the episode ends."""
 INITIAL_JOINT_NOISE_RAD = 0.05
 INITIAL_YAW_NOISE_RAD = math.radians(1.0)
 """Randomised initial state of every episode: joint angles and start heading, uniform within ±."""
@@ -83,6 +85,9 @@ class Episode:
         x, y = self.pose().quaternion_wxyz[1:3]
         up_z = 1.0 - 2.0 * (x * x + y * y)
         return float(np.arccos(np.clip(up_z, -1.0, 1.0)))
+
+    def fell(self) -> bool:
+        return self.tilt_rad() > FALL_TILT_RAD
 
     def torso_xy_m(self) -> NDArray[np.float64]:
         return np.asarray(self.pose().position_m[:2], dtype=np.float64)

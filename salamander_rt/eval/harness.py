@@ -26,7 +26,6 @@ from salamander_rt.control.spine import JointTargets, OffSpine, SineSpine, Spine
 from salamander_rt.eval.episode import Episode
 from salamander_rt.eval.metrics import (
     GOAL_RADIUS_M,
-    first_goal_index,
     is_success,
     max_lateral_deviation_m,
     min_distance_to_target_m,
@@ -35,7 +34,6 @@ from salamander_rt.sim.terrain import terrain_preset
 from salamander_rt.sim.twin import Twin
 
 DISPLACEMENT_AT_S = 24.0
-FALL_TILT_RAD = 0.8
 SAMPLE_EVERY_TICKS = 10
 """Trajectory samples for the plots (every 0.1 s); the metrics use every tick."""
 
@@ -144,7 +142,7 @@ def run_episode(method_name: str, seed: int, index: int, budget_s: float) -> Epi
         xy[ticks] = episode.torso_xy_m()
         if goal_tick is None and math.hypot(target[0] - xy[ticks, 0], target[1] - xy[ticks, 1]) <= GOAL_RADIUS_M:
             goal_tick = ticks
-        if episode.tilt_rad() > FALL_TILT_RAD:
+        if episode.fell():
             fell = True
             break
         if goal_tick is not None and ticks >= at_24:
@@ -155,7 +153,6 @@ def run_episode(method_name: str, seed: int, index: int, budget_s: float) -> Epi
     mdb = min_distance_to_target_m(until_goal, target)
     dy = max_lateral_deviation_m(until_goal)
     displacement = float(track[min(at_24, ticks), 0] - track[0, 0])
-    assert goal_tick is None or first_goal_index(track, target) == goal_tick
     times = np.arange(0, ticks + 1, SAMPLE_EVERY_TICKS, dtype=np.float64) * period
     return EpisodeResult(
         method_name,

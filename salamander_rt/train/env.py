@@ -20,13 +20,13 @@ from numpy.typing import NDArray
 from salamander_rt.config import Calibration
 from salamander_rt.control.methods import Method
 from salamander_rt.control.observation import ObservationBuilder
+from salamander_rt.control.policy import ticks_per_decision
 from salamander_rt.control.spine import JointTargets, OffSpine, SineSpine, SpineController, SpineInput
+from salamander_rt.errors import ConfigError
 from salamander_rt.eval.episode import Episode
 from salamander_rt.eval.metrics import GOAL_RADIUS_M
 from salamander_rt.sim.twin import Twin
 from salamander_rt.train.reward import RewardWeights, step_reward
-
-FALL_TILT_RAD = 0.8
 
 
 class HeldSpine(SpineController):
@@ -53,18 +53,16 @@ class HeldTargets(JointTargets):
 
 
 def policy_decimation(control_rate_hz: float, policy_rate_hz: float) -> int:
-    """Control ticks per policy decision; the policy rate must divide the control rate."""
-    from salamander_rt.errors import ConfigError
-
-    ratio = control_rate_hz / policy_rate_hz
-    n = round(ratio)
-    if n < 1 or abs(ratio - n) > 1e-9:
+    """Control ticks per policy decision; the policy rate must divide the control rate (the runtime's
+    own rule, :func:`~salamander_rt.control.policy.ticks_per_decision`)."""
+    decimation = ticks_per_decision(control_rate_hz, policy_rate_hz)
+    if decimation is None:
         raise ConfigError(
             "policy_rate_hz",
             f"{policy_rate_hz:g}",
             f"must divide the control rate {control_rate_hz:g} Hz (e.g. {control_rate_hz / 4:g} Hz)",
         )
-    return n
+    return decimation
 
 
 class SalamanderEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
@@ -152,7 +150,7 @@ class SalamanderEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         reward = step_reward(self.weights, self._xy, xy, self.target_xy_m, normalised)
         self._xy = xy
         reached = self.stop_at_goal and episode.distance_to_target_m() <= GOAL_RADIUS_M
-        fell = episode.tilt_rad() > FALL_TILT_RAD
+        fell = episode.fell()
         truncated = self._steps >= self.max_steps
         info = {"x_m": float(xy[0]), "y_m": float(xy[1]), "reached": reached, "fell": fell}
         return self.builder.observe(episode.tick_input()), reward, reached or fell, truncated, info
