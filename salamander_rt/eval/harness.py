@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 from salamander_rt.config import Calibration, load_calibration
 from salamander_rt.control.methods import Method, make_method
-from salamander_rt.control.spine import JointTargets, OffSpine, SineSpine, SpineController
+from salamander_rt.control.spine import JointTargets, SpineController, make_spine_controller
 from salamander_rt.eval.episode import Episode
 from salamander_rt.eval.metrics import (
     GOAL_RADIUS_M,
@@ -93,11 +93,7 @@ def controller_factory(
     target = (calibration.twin.target_distance_m, 0.0)
     if spec.method in ("hildebrand", "hybrid-sine"):
         method = make_method(spec.method)
-        sine = robot.sine_spine
-        return method, lambda: (
-            OffSpine() if spec.method == "hildebrand" else SineSpine(sine.amplitude_rad, sine.phase_lag),
-            None,
-        )
+        return method, lambda: (make_spine_controller(method.spine, robot), None)
     from salamander_rt.control.policy import DEFAULT_POLICY, OnnxPolicy, PolicySpine, PolicyTargets
 
     policy = OnnxPolicy(spec.policy or DEFAULT_POLICY, robot, target)
@@ -114,7 +110,7 @@ def controller_factory(
         policy.reset()
         if spec.method == "hybrid-policy":
             return PolicySpine(policy), None
-        return OffSpine(), PolicyTargets(policy)
+        return make_spine_controller("off", robot), PolicyTargets(policy)
 
     return method, fresh
 

@@ -21,7 +21,7 @@ from salamander_rt.config import Calibration
 from salamander_rt.control.methods import Method
 from salamander_rt.control.observation import ObservationBuilder
 from salamander_rt.control.policy import ticks_per_decision
-from salamander_rt.control.spine import JointTargets, OffSpine, SineSpine, SpineController, SpineInput
+from salamander_rt.control.spine import JointTargets, OffSpine, SpineController, SpineInput, make_spine_controller
 from salamander_rt.errors import ConfigError
 from salamander_rt.eval.episode import Episode
 from salamander_rt.eval.metrics import GOAL_RADIUS_M
@@ -115,7 +115,11 @@ class SalamanderEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             self._episode.close()
         method = self.method
         spine_rest = float(self._rest[-1]) if "spine" in method.action_joints else 0.0
-        self._spine = HeldSpine(spine_rest) if method.action_joints == ("spine",) else self._fixed_spine()
+        self._spine = (
+            HeldSpine(spine_rest)
+            if method.action_joints == ("spine",)
+            else make_spine_controller(method.spine, self.calibration.robot)
+        )
         self._held = (
             None if method.action_joints == ("spine",) else HeldTargets(method.action_joints, self._rest.copy())
         )
@@ -128,12 +132,6 @@ class SalamanderEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._xy = self._episode.torso_xy_m()
         self.start_xy_m = self._xy.copy()
         return self.builder.observe(self._episode.tick_input()), {}
-
-    def _fixed_spine(self) -> SpineController:
-        robot = self.calibration.robot
-        if self.method.spine == "sine":
-            return SineSpine(robot.sine_spine.amplitude_rad, robot.sine_spine.phase_lag)
-        return OffSpine()
 
     def step(self, action: NDArray[np.float32]) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         episode = self._episode
