@@ -5,7 +5,6 @@ from __future__ import annotations
 import csv
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,15 +14,14 @@ from salamander_rt.config import load_calibration
 from salamander_rt.control.policy import OnnxPolicy
 from salamander_rt.sim.terrain import PRESETS, heightfield, terrain_preset
 from salamander_rt.sim.twin import Twin
-from tests.conftest import REPO
+from tests.hil import run_cli
 from tests.policy_models import good_metadata, write_policy
 
-CLI = Path(sys.executable).with_name("salamander-rt")
 CAL = load_calibration()
 
 
 def _cli(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([str(CLI), *args], cwd=REPO, capture_output=True, text=True, timeout=300)
+    return run_cli(*args, timeout_s=300.0)
 
 
 @pytest.fixture(scope="module")
