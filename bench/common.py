@@ -1,0 +1,127 @@
+"""What every benchmark returns, and the helpers they share.
+
+A benchmark module exposes ``measure(quick: bool) -> Section``. ``make bench`` (``python -m bench``)
+runs them all and prints one table of :class:`Row` (a figure, the baseline it was measured against in
+the same run, the ratio and the goal) and one of :class:`Effect` (an optimisation measured on and off
+in the same run); ``bench/results.md`` gets both with the machine, the versions and the date.
+``quick`` shortens every run so the whole suite takes under 2 minutes (the CI smoke test); the figures
+are then rougher, never different in kind.
+"""
+
+from __future__ import annotations
+
+import statistics
+import subprocess
+import sys
+import time
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+CLI = str(Path(sys.executable).with_name("salamander-rt"))
+"""The installed ``salamander-rt`` next to the interpreter running the bench."""
+
+
+@dataclass(frozen=True)
+class Row:
+    """One line of the results table."""
+
+    figure: str
+    value: str
+    """What we measured, with its unit."""
+    baseline: str
+    """What it was measured against in the same run ("—" when the goal is absolute)."""
+    ratio: str
+    goal: str
+    met: bool
+    note: str = ""
+    """When the goal is missed: by how much and why. Otherwise anything a reader needs."""
+
+
+@dataclass(frozen=True)
+class Effect:
+    """One optimisation, measured with it off and on in the same run."""
+
+    change: str
+    figure: str
+    off: str
+    on: str
+    effect: str
+    note: str = ""
+
+
+@dataclass
+class Section:
+    """What one benchmark module measured."""
+
+    name: str
+    rows: list[Row] = field(default_factory=list)
+    effects: list[Effect] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    seconds: float = 0.0
+
+
+def percentiles_us(samples_s: Sequence[float] | np.ndarray, qs: Sequence[float] = (50, 99, 99.9)) -> list[float]:
+    """Percentiles of samples given in seconds, in µs."""
+    return [float(v) for v in np.percentile(np.asarray(samples_s, dtype=np.float64) * 1e6, qs)]
+
+
+def median(values: Sequence[float]) -> float:
+    return float(statistics.median(values))
+
+
+@contextmanager
+def emulator(link: Path, *args: str) -> Iterator[subprocess.Popen[str]]:
+    """``salamander-rt emulate --link LINK ARGS…`` until it prints ``ready:``; SIGTERM on exit."""
+    process = subprocess.Popen(
+        [CLI, "emulate", "--link", str(link), *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
+    assert process.stdout is not None
+    try:
+        deadline = time.monotonic() + 60
+        while not process.stdout.readline().startswith("ready:"):
+            if process.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError(f"the emulator did not start (exit {process.poll()})")
+        yield process
+    finally:
+        process.terminate()
+        try:
+            process.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+
+
+def print_section(section: Section) -> None:
+    """A module run on its own prints its rows and effects."""
+    print(f"## {section.name}  ({section.seconds:.0f} s)")
+    for row in section.rows:
+        mark = "ok" if row.met else "MISSED"
+        print(f"  {row.figure}: {row.value}  vs {row.baseline}  ratio {row.ratio}  goal {row.goal}  [{mark}]")
+        if row.note:
+            print(f"      {row.note}")
+    for effect in section.effects:
+        print(f"  {effect.change} — {effect.figure}: off {effect.off}, on {effect.on}: {effect.effect}")
+        if effect.note:
+            print(f"      {effect.note}")
+    for note in section.notes:
+        print(f"  note: {note}")
+
+
+def main(measure: object, name: str) -> None:
+    """``python -m bench.<module> [--quick]``: run one benchmark and print its section."""
+    import argparse
+
+    parser = argparse.ArgumentParser(description=name)
+    parser.add_argument("--quick", action="store_true", help="the short runs of make bench-quick")
+    args = parser.parse_args()
+    started = time.perf_counter()
+    section: Section = measure(args.quick)  # type: ignore[operator]
+    section.seconds = time.perf_counter() - started
+    print_section(section)
