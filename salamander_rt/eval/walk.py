@@ -50,9 +50,14 @@ class WalkResult:
             wall_time_s=self.report.wall_time_s,
             ticks=self.report.ticks,
             overruns=self.report.overruns,
+            lateness_p50_us=timing.lateness_p50_us,
             lateness_p99_us=timing.lateness_p99_us,
+            lateness_p999_us=timing.lateness_p999_us,
+            lateness_max_us=timing.lateness_max_us,
             compute_p50_us=timing.compute_p50_us,
             compute_p99_us=timing.compute_p99_us,
+            compute_p999_us=timing.compute_p999_us,
+            compute_max_us=timing.compute_max_us,
             backend=self.backend_stats,
         )
         return out

@@ -222,6 +222,10 @@ class ControlLoop:
     def overruns(self) -> int:
         return self._timer.overruns
 
+    def timing(self) -> TimingSummary:
+        """Lateness and compute percentiles of the ticks so far (the last ``HISTORY_TICKS``)."""
+        return self._timer.summary()
+
     def event(self, level: int, text: str) -> None:
         """An ``/events`` entry stamped with the loop clock."""
         self._event(level, text)

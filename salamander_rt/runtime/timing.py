@@ -16,6 +16,7 @@ WARN_INTERVAL_S = 1.0
 
 HISTORY_TICKS = 200_000
 """Ticks kept for :meth:`TickTimer.summary` (33 min at 100 Hz): a long-lived daemon must not grow."""
+PERCENTILES = (50.0, 99.0, 99.9)
 
 
 @dataclass(frozen=True)
@@ -24,9 +25,11 @@ class TimingSummary:
 
     lateness_p50_us: float = 0.0
     lateness_p99_us: float = 0.0
+    lateness_p999_us: float = 0.0
     lateness_max_us: float = 0.0
     compute_p50_us: float = 0.0
     compute_p99_us: float = 0.0
+    compute_p999_us: float = 0.0
     compute_max_us: float = 0.0
 
 
@@ -71,13 +74,15 @@ class TickTimer:
     def summary(self) -> TimingSummary:
         if not self._lateness:
             return TimingSummary()
-        lateness = np.asarray(self._lateness) * 1e6
-        compute = np.asarray(self._compute) * 1e6
+        late50, late99, late999 = np.percentile(np.asarray(self._lateness) * 1e6, PERCENTILES)
+        work50, work99, work999 = np.percentile(np.asarray(self._compute) * 1e6, PERCENTILES)
         return TimingSummary(
-            lateness_p50_us=float(np.percentile(lateness, 50)),
-            lateness_p99_us=float(np.percentile(lateness, 99)),
-            lateness_max_us=float(lateness.max()),
-            compute_p50_us=float(np.percentile(compute, 50)),
-            compute_p99_us=float(np.percentile(compute, 99)),
-            compute_max_us=float(compute.max()),
+            lateness_p50_us=float(late50),
+            lateness_p99_us=float(late99),
+            lateness_p999_us=float(late999),
+            lateness_max_us=max(self._lateness) * 1e6,
+            compute_p50_us=float(work50),
+            compute_p99_us=float(work99),
+            compute_p999_us=float(work999),
+            compute_max_us=max(self._compute) * 1e6,
         )
