@@ -114,16 +114,20 @@ def test_log_info_on_a_finished_file(sim_log: Path) -> None:
     assert "gaps longer than 2 periods: 0" in done.stdout
 
 
-def test_kill_9_loses_at_most_a_second_and_a_half(tmp_path: Path) -> None:
+def test_power_cut_loses_at_most_a_second_and_a_half(tmp_path: Path) -> None:
+    """SIGKILL to the whole process group, the writer process too: an unfinished file, read back."""
     proc = subprocess.Popen(
-        [CLI, "run", "--realtime", "--duration", "30", "--log", str(tmp_path)], stdout=subprocess.PIPE, text=True
+        [CLI, "run", "--realtime", "--duration", "30", "--log", str(tmp_path)],
+        stdout=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
     )
     assert proc.stdout is not None
     while "walking" not in proc.stdout.readline():
         pass
     time.sleep(5.0)
     killed_ns = time.time_ns()
-    os.kill(proc.pid, signal.SIGKILL)
+    os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     [path] = tmp_path.glob("*.mcap")
     last = 0

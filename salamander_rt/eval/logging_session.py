@@ -6,7 +6,10 @@ import datetime as dt
 import importlib.metadata
 import platform
 import subprocess
+import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from salamander_rt import __version__
 from salamander_rt.config import Calibration
@@ -15,6 +18,9 @@ from salamander_rt.control.policy import OnnxPolicy
 from salamander_rt.record.recorder import Recorder
 from salamander_rt.sim.kinematics import Kinematics
 from salamander_rt.sim.urdf import build_urdf
+
+if TYPE_CHECKING:
+    from salamander_rt.eval.recorder_process import RecorderProcess
 
 VERSIONED = ("mujoco", "numpy", "dynamixel-sdk", "mcap", "mcap-ros2-support", "onnxruntime", "rerun-sdk")
 
@@ -64,6 +70,40 @@ def run_metadata(
     }
 
 
+@dataclass(frozen=True)
+class LogSpec:
+    """Everything a run's recorder is built from; picklable, so a writer process can build it too."""
+
+    path: Path
+    calibration: Calibration
+    backend_name: str
+    spine_name: str
+    clock_now_s: float
+    epoch_ns: int
+    """Wall-clock time at ``clock_now_s``: the log's timeline starts where the run did, not where the
+    writer happened to start."""
+    extra: dict[str, str]
+    policy: dict[str, str] | None = None
+    """:meth:`OnnxPolicy.describe` of the policy spine, for the ``policy`` metadata record."""
+
+
+def build_recorder(spec: LogSpec, *, lossless: bool) -> Recorder:
+    """The in-process recorder (writer thread) of ``spec``."""
+    spec.path.parent.mkdir(parents=True, exist_ok=True)
+    gait = GaitParams.from_config(spec.calibration.robot.gait)
+    return Recorder(
+        spec.path,
+        spec.calibration.robot,
+        clock_now_s=spec.clock_now_s,
+        epoch_ns=spec.epoch_ns,
+        metadata=run_metadata(spec.calibration, spec.backend_name, spec.spine_name, spec.extra, spec.policy),
+        robot_description=build_urdf(spec.calibration),
+        stance=lambda phase: [bool(s) for s in stance_mask(phase, gait)],
+        kinematics=Kinematics(spec.calibration).frames,
+        lossless=lossless,
+    )
+
+
 def open_recorder(
     path: Path,
     calibration: Calibration,
@@ -74,21 +114,22 @@ def open_recorder(
     *,
     lossless: bool = False,
     policy: OnnxPolicy | None = None,
-) -> Recorder:
+    process: bool = False,
+) -> Recorder | RecorderProcess:
     """The run's recorder; a ``policy`` is described in the ``policy`` metadata record and its
-    faults go to ``/events``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    gait = GaitParams.from_config(calibration.robot.gait)
-    recorder = Recorder(
-        path,
-        calibration.robot,
-        clock_now_s=clock_now_s,
-        metadata=run_metadata(calibration, backend_name, spine_name, extra, policy.describe() if policy else None),
-        robot_description=build_urdf(calibration),
-        stance=lambda phase: [bool(s) for s in stance_mask(phase, gait)],
-        kinematics=Kinematics(calibration).frames,
-        lossless=lossless,
-    )
+    faults go to ``/events``. ``process`` puts the MCAP encoding in a process of its own (real-time
+    runs: the writer thread's Python would hold the GIL the control thread needs); lock-step runs
+    keep the thread (``lossless``: their simulated clock can wait for it)."""
+    description = policy.describe() if policy else None
+    spec = LogSpec(path, calibration, backend_name, spine_name, clock_now_s, time.time_ns(), extra, description)
+    if process and lossless:
+        raise ValueError("a lossless recorder waits for its writer: that is the in-process one")
+    if process:
+        from salamander_rt.eval.recorder_process import RecorderProcess
+
+        recorder: Recorder | RecorderProcess = RecorderProcess(spec)
+    else:
+        recorder = build_recorder(spec, lossless=lossless)
     if policy is not None:
         policy.events = recorder.event
     return recorder

@@ -7,7 +7,9 @@ after a crash (even SIGKILL) a recovery read gets everything up to the last fini
 finishes the file (summary, indexes) on every normal exit path.
 
 Timeline: ``log_time`` = wall-clock epoch at start + (loop clock − loop clock at start), so a
-lock-step run is laid out in simulated time.
+lock-step run is laid out in simulated time (``epoch_ns`` gives the epoch when the recorder is built
+later than the run's clock was read, as in the writer process of
+:mod:`salamander_rt.eval.recorder_process`).
 """
 
 from __future__ import annotations
@@ -71,6 +73,7 @@ class Recorder:
         *,
         clock_now_s: float,
         metadata: dict[str, dict[str, str]],
+        epoch_ns: int | None = None,
         robot_description: str | None = None,
         stance: StanceFn | None = None,
         kinematics: FramesFn | None = None,
@@ -90,7 +93,7 @@ class Recorder:
         """Block instead of dropping when the queue is full: right for lock-step runs, whose clock is
         simulated, so waiting for the writer costs no (simulated) time."""
         self._queue: queue.Queue[Any] = queue.Queue(maxsize=queue_size)
-        self._epoch_ns = time.time_ns()
+        self._epoch_ns = time.time_ns() if epoch_ns is None else epoch_ns
         self._clock0 = clock_now_s
         self._file: BinaryIO = open(path, "wb")  # noqa: SIM115 - closed in close(); flushed every tick
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
