@@ -80,6 +80,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="N",
         help="run the control loop's thread at SCHED_FIFO priority N (needs root or LimitRTPRIO)",
     )
+    run.add_argument(
+        "--cpu-wakeup-latency",
+        type=int,
+        default=-1,
+        metavar="US",
+        help="keep CPUs out of idle states slower than US to leave (/dev/cpu_dma_latency; 0 for a control host)",
+    )
     run.add_argument("--mocap-body", type=int, default=1, metavar="ID", help="rigid body id of the torso (default 1)")
 
     run.add_argument("--dry-run", action="store_true", help="arm and read (and log) only: torque is never enabled")

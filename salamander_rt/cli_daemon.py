@@ -37,6 +37,13 @@ def add_daemon_parsers(sub: Any) -> None:
     daemon.add_argument("--mocap", default=None, metavar="ADDR:PORT", help="NatNet stream of the torso pose")
     daemon.add_argument("--mocap-body", type=int, default=1, metavar="ID", help="rigid body id of the torso")
     daemon.add_argument("--realtime-priority", type=int, default=None, metavar="N", help="SCHED_FIFO for the loop")
+    daemon.add_argument(
+        "--cpu-wakeup-latency",
+        type=int,
+        default=None,
+        metavar="US",
+        help="keep CPUs out of idle states slower than US to leave (overrides daemon.cpu_wakeup_latency_us)",
+    )
 
     ctl = sub.add_parser("ctl", help="talk to a running daemon over its control socket")
     ctl.add_argument("--socket", type=Path, default=Path(DEFAULT_SOCKET), metavar="PATH")
@@ -54,6 +61,8 @@ def effective_daemon_config(config: DaemonConfig, args: argparse.Namespace) -> D
         changes["autostart"] = True
     if args.realtime_priority is not None:
         changes["realtime_priority"] = args.realtime_priority
+    if args.cpu_wakeup_latency is not None:
+        changes["cpu_wakeup_latency_us"] = args.cpu_wakeup_latency
     return replace(config, **changes)
 
 
@@ -62,7 +71,7 @@ def cmd_daemon(args: argparse.Namespace) -> int:
     from salamander_rt.control.spine import make_spine_controller
     from salamander_rt.control.supervisor import Supervisor
     from salamander_rt.eval.logging_session import default_log_path, open_recorder
-    from salamander_rt.realtime import lock_memory
+    from salamander_rt.realtime import limit_cpu_wakeup_latency, lock_memory
     from salamander_rt.runtime.clock import MonotonicClock
     from salamander_rt.runtime.control_socket import ControlSocket
     from salamander_rt.runtime.daemon import Daemon
@@ -86,6 +95,8 @@ def cmd_daemon(args: argparse.Namespace) -> int:
         print(f"  {line}")
     if config.mlockall:
         lock_memory()
+    if config.cpu_wakeup_latency_us >= 0:
+        limit_cpu_wakeup_latency(config.cpu_wakeup_latency_us)
     clock = MonotonicClock()
     mocap = open_mocap(args)
     recorder = None
@@ -99,6 +110,7 @@ def cmd_daemon(args: argparse.Namespace) -> int:
             clock.now(),
             {"mode": "daemon"},
             policy=policy,
+            process=True,
         )
         print(f"logging to {path}")
     record_event = recorder.event if recorder is not None else None

@@ -10,7 +10,7 @@ from salamander_rt.cli_common import host_port, with_torque_limit
 from salamander_rt.cli_viz import fan_out, start_live_view
 from salamander_rt.config import Calibration, load_calibration
 from salamander_rt.errors import SalamanderError
-from salamander_rt.realtime import use_realtime_priority
+from salamander_rt.realtime import limit_cpu_wakeup_latency, use_realtime_priority
 from salamander_rt.sim.terrain import Ground
 
 if TYPE_CHECKING:
@@ -68,6 +68,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             {"duration_s": str(args.duration), "terrain": args.terrain, "seed": str(args.seed)},
             lossless=isinstance(clock, SimClock),
             policy=policy,
+            process=not isinstance(clock, SimClock),
         )
         print(f"logging to {path}")
         if mocap is not None:
@@ -82,6 +83,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     observers = [s.put for s in sinks]
     events = fan_out([s.event for s in sinks]) if sinks else None
     print(f"walking {args.duration:g} s on {args.backend} (spine {args.spine}{pacing}) ...", flush=True)
+    if args.cpu_wakeup_latency >= 0:
+        limit_cpu_wakeup_latency(args.cpu_wakeup_latency)
     if args.realtime_priority:
         use_realtime_priority(args.realtime_priority, "control loop")  # this thread only: set after the others
     outcome = "error"

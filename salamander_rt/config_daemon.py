@@ -60,6 +60,9 @@ class DaemonConfig:
     mlockall: bool = False
     cpu_affinity: tuple[int, ...] = ()
     """CPUs the control thread may run on (empty = any)."""
+    cpu_wakeup_latency_us: int = -1
+    """Keep the CPUs out of idle states slower than this to leave (``/dev/cpu_dma_latency``, PM QoS);
+    −1 = leave the kernel's choice. 0 is what a control host wants; it costs idle power."""
     gc_freeze: bool = True
     watchdog_fraction: float = 0.25
     """``WATCHDOG=1`` every this fraction of ``WatchdogSec`` (systemd wants at least every half)."""
@@ -116,6 +119,9 @@ def load_daemon(table: Table) -> DaemonConfig:
         realtime_priority=table.integer("realtime_priority", d.realtime_priority, minimum=0, maximum=99),
         mlockall=table.boolean("mlockall", d.mlockall),
         cpu_affinity=affinity,
+        cpu_wakeup_latency_us=table.integer(
+            "cpu_wakeup_latency_us", d.cpu_wakeup_latency_us, minimum=-1, maximum=1_000_000
+        ),
         gc_freeze=table.boolean("gc_freeze", d.gc_freeze),
         watchdog_fraction=table.number("watchdog_fraction", d.watchdog_fraction, minimum=0.05, maximum=0.5),
         idle_log_every_ticks=table.integer("idle_log_every_ticks", d.idle_log_every_ticks, minimum=1, maximum=100000),
