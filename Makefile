@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: install demo test bench lint clean
+.PHONY: install demo test bench bench-quick lint clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -29,12 +29,13 @@ demo: install
 test: install
 	$(BIN)/python -m pytest
 
+# every benchmark, one table, bench/results.md (about 15 min: the HIL lateness row runs 10 min)
 bench: install
-	$(BIN)/python bench/sim_speed.py
-	$(BIN)/python bench/bus_time.py
-	$(BIN)/python bench/logging_cost.py
-	$(BIN)/python bench/replay_speed.py
-	$(BIN)/python bench/policy_inference.py
+	$(BIN)/python -m bench --out bench/results.md
+
+# the same benchmarks with short runs (under 2 min; rough figures, nothing written)
+bench-quick: install
+	$(BIN)/python -m bench --quick
 
 lint: install
 	$(BIN)/ruff check salamander_rt tests bench scripts

@@ -1,57 +1,55 @@
-"""How long ``salamander-rt replay`` takes to turn a 10-minute 100 Hz log into an ``.rrd`` (goal ≤ 10 s),
-split into reading the MCAP and building the recording. The log is made first by a lock-step sim run
-(not timed), or given with ``--log``. Run: ``.venv/bin/python bench/replay_speed.py [--minutes M] [--log FILE]``.
+"""``salamander-rt replay``: an MCAP log to an ``.rrd``, against the log's duration (× real time).
+
+The log is made first by a lock-step sim walk with the policy spine (not timed): 10 minutes at
+100 Hz in the full mode, 1 minute in the quick one. Timed: reading the MCAP into arrays, and the
+whole replay (read + build the recording + save). Run: ``python -m bench.replay_speed [--quick]``.
 """
 
 from __future__ import annotations
 
-import argparse
 import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
 
+from bench.common import CLI, Row, Section, main
 from salamander_rt.record.reader import read_series
 from salamander_rt.viz.recording import Sink
 from salamander_rt.viz.replay import replay
 
-GOAL_S = 10.0
-CLI = str(Path(sys.executable).with_name("salamander-rt"))
+GOAL = 60.0
 
 
 def make_log(folder: Path, minutes: float) -> Path:
-    cmd = [CLI, "run", "--backend", "sim", "--spine", "sine", "--duration", str(60 * minutes), "--log", str(folder)]
+    cmd = [CLI, "run", "--backend", "sim", "--spine", "policy", "--duration", f"{60 * minutes:g}", "--log", str(folder)]
     subprocess.run(cmd, check=True, capture_output=True)
     [path] = folder.glob("*.mcap")
     return path
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--minutes", type=float, default=10.0, help="length of the walk to log (default 10)")
-    parser.add_argument("--log", type=Path, default=None, metavar="FILE", help="replay this MCAP instead")
-    args = parser.parse_args()
+def measure(quick: bool) -> Section:
+    minutes = 1.0 if quick else 10.0
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
-        if args.log is None:
-            print(f"logging a {args.minutes:g}-minute lock-step walk first (not timed) ...", flush=True)
-        path = args.log or make_log(folder, args.minutes)
+        path = make_log(folder, minutes)
         started = time.perf_counter()
         read_series(path)
         read_s = time.perf_counter() - started
-        out = folder / "replay.rrd"
         started = time.perf_counter()
-        summary = replay(path, Sink("save", str(out)))
+        summary = replay(path, Sink("save", str(folder / "replay.rrd")))
         total_s = time.perf_counter() - started
-        size_mb = out.stat().st_size / 1e6
-        mcap_mb = path.stat().st_size / 1e6  # inside the block: the temporary folder goes with it
-    print(f"{path.name}: {summary.ticks} ticks ({summary.duration_s:.0f} s), {mcap_mb:.1f} MB MCAP")
-    print(f"  read the MCAP into arrays  {read_s:6.2f} s")
-    print(f"  whole replay to .rrd       {total_s:6.2f} s   ({size_mb:.1f} MB)")
-    ratio, speed = GOAL_S / total_s, summary.duration_s / total_s
-    print(f"  goal {GOAL_S:g} s: {ratio:.1f}× faster than the goal; {speed:.0f}× real time")
+        mcap_mb = path.stat().st_size / 1e6
+    speed = summary.duration_s / total_s
+    row = Row(
+        "replay MCAP → .rrd",
+        f"{total_s:.1f} s for {summary.ticks} ticks ({mcap_mb:.0f} MB; reading the MCAP {read_s:.1f} s of it)",
+        f"log duration {summary.duration_s:.0f} s",
+        f"{speed:.0f} × real time",
+        f"≥ {GOAL:g} × real time",
+        speed >= GOAL,
+    )
+    return Section("replay", rows=[row])
 
 
 if __name__ == "__main__":
-    main()
+    main(measure, "replay MCAP to .rrd")

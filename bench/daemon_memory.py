@@ -1,0 +1,109 @@
+"""Daemon memory: RSS of ``salamander-rt daemon`` walking with the policy spine and logging, sampled
+from ``/proc`` for 10 minutes; growth is the rise after the first minute (start-up and the first MCAP
+chunks settle there), taken from a least-squares line through the samples so one sample's noise does
+not decide it.
+
+The daemon runs on the sim backend (the twin in-process, paced by the wall clock), so the process
+holds MuJoCo, onnxruntime and the recorder: at least what it holds on the robot. ``make bench`` runs
+it beside the 10-minute HIL run (:mod:`bench.hil_lateness`). Run: ``python -m bench.daemon_memory
+[--quick]``.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import tempfile
+import threading
+import time
+from pathlib import Path
+from types import TracebackType
+
+import numpy as np
+
+from bench.common import CLI, Row, Section, main
+
+GOAL_RSS_MB, GOAL_GROWTH_MB = 300.0, 5.0
+WARM_UP_S = 60.0
+SAMPLE_EVERY_S = 2.0
+
+
+def rss_mb(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    raise RuntimeError(f"no VmRSS for pid {pid}")
+
+
+class WalkingDaemon:
+    """``salamander-rt daemon --backend sim --spine policy --autostart`` told to walk; RSS sampled."""
+
+    def __init__(self, folder: Path) -> None:
+        self.socket = folder / "control.sock"
+        cmd = [CLI, "daemon", "--backend", "sim", "--spine", "policy", "--autostart", "--socket", str(self.socket)]
+        self.process = subprocess.Popen(
+            [*cmd, "--log", str(folder / "logs")], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+        )
+        self.samples: list[tuple[float, float]] = []
+        self._stop = threading.Event()
+        self._sampler = threading.Thread(target=self._sample, daemon=True)
+
+    def __enter__(self) -> WalkingDaemon:
+        deadline = time.monotonic() + 60
+        while self.ctl("status").get("state") != "armed":
+            if self.process.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError(f"the daemon did not arm (exit {self.process.poll()})")
+            time.sleep(0.5)
+        if not self.ctl("walk").get("ok"):
+            raise RuntimeError("the daemon refused to walk")
+        self.started = time.monotonic()
+        self._sampler.start()
+        return self
+
+    def ctl(self, action: str) -> dict[str, object]:
+        done = subprocess.run([CLI, "ctl", "--socket", str(self.socket), action], capture_output=True, text=True)
+        try:
+            return dict(json.loads(done.stdout))
+        except json.JSONDecodeError:
+            return {}
+
+    def _sample(self) -> None:
+        while not self._stop.wait(SAMPLE_EVERY_S):
+            self.samples.append((time.monotonic() - self.started, rss_mb(self.process.pid)))
+
+    def __exit__(self, *exc: type[BaseException] | BaseException | TracebackType | None) -> None:
+        self._stop.set()
+        self._sampler.join()
+        self.status = self.ctl("status")
+        self.process.terminate()
+        self.process.wait(timeout=60)
+
+    def row(self) -> Row:
+        times = np.array([t for t, _ in self.samples])
+        rss = np.array([m for _, m in self.samples])
+        minutes = times[-1] / 60
+        settled = times >= min(WARM_UP_S, times[-1] / 2)
+        slope_mb_s = float(np.polyfit(times[settled], rss[settled], 1)[0])
+        growth = slope_mb_s * 600.0
+        peak = float(rss.max())
+        met = peak <= GOAL_RSS_MB and growth <= GOAL_GROWTH_MB
+        state = self.status.get("state", "?")
+        return Row(
+            "daemon memory (walking, policy spine, logging)",
+            f"RSS {peak:.0f} MB peak; growth {growth:+.1f} MB per 10 min",
+            f"— ({minutes:.1f} min sampled; state at the end: {state}, {self.status.get('overruns', '?')} overruns)",
+            f"{peak / GOAL_RSS_MB:.2f} × the RSS goal",
+            f"RSS ≤ {GOAL_RSS_MB:.0f} MB, growth ≤ {GOAL_GROWTH_MB:g} MB / 10 min",
+            met,
+            "" if minutes >= 10 else f"growth extrapolated from {minutes:.1f} min to 10 min (quick mode)",
+        )
+
+
+def measure(quick: bool) -> Section:
+    with tempfile.TemporaryDirectory() as tmp, WalkingDaemon(Path(tmp)) as daemon:
+        time.sleep(20.0 if quick else 600.0)
+    return Section("daemon memory", rows=[daemon.row()])
+
+
+if __name__ == "__main__":
+    main(measure, "daemon memory")

@@ -1,0 +1,374 @@
+"""The loop's timing optimisations, each measured off and on in this run (alternating rounds).
+
+All on the real loop with the policy spine against the canned backend (:mod:`bench.canned`) at
+100 Hz of wall time, so what differs between the two halves of a row is the one setting:
+
+- absolute deadlines vs ``sleep(period − work)``: the tick rate reached;
+- the final spin of ``MonotonicClock`` (200 µs) vs none: wake-up lateness and the CPU it burns;
+- ``gc.freeze()`` after start-up: the pause of a full collection, and collections seen in the loop;
+- where the MCAP encoding runs: control thread, writer thread, writer process: compute per tick;
+- the daemon's real-time options (``[daemon]`` in robot.toml): CPU wake-up latency (PM QoS),
+  SCHED_FIFO under background load, ``mlockall`` (page faults).
+
+Run: ``python -m bench.loop_effects [--quick]``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import ctypes.util
+import gc
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+from bench.canned import Recording, ScaledClock, record_walk, walk
+from bench.common import Effect, Section, main, median
+from salamander_rt.config import Calibration, load_calibration
+from salamander_rt.control.spine import make_spine_controller
+from salamander_rt.eval.logging_session import open_recorder
+from salamander_rt.realtime import (
+    limit_cpu_wakeup_latency,
+    lock_memory,
+    release_cpu_wakeup_latency,
+    use_realtime_priority,
+)
+from salamander_rt.record.recorder import Recorder
+from salamander_rt.record.tick import TickRecord
+from salamander_rt.runtime.clock import Clock, MonotonicClock
+from salamander_rt.runtime.timing import TimingSummary
+
+
+class NotPermitted(Exception):
+    """This machine does not allow the setting (not root, no limits): the row says so."""
+
+    def __init__(self, change: str, why: str) -> None:
+        super().__init__(why)
+        self.change = change
+
+
+@dataclass
+class Bench:
+    calibration: Calibration
+    recording: Recording
+    ticks: int
+    rounds: int
+
+    def run(self, clock: Clock, observer: Callable[[TickRecord], None] | None = None) -> tuple[TimingSummary, float]:
+        """Timing of ``ticks`` walking ticks, and the process CPU time per tick (µs)."""
+        spine = make_spine_controller("policy", self.calibration.robot)
+        cpu = time.process_time()
+        loop = walk(self.calibration, self.recording, spine, clock, self.ticks, observer=observer)
+        return loop.timing(), (time.process_time() - cpu) / self.ticks * 1e6
+
+
+def alternate(rounds: int, off: Callable[[], float], on: Callable[[], float]) -> tuple[float, float]:
+    """Medians of ``off()`` and ``on()`` over ``rounds`` alternating rounds."""
+    offs, ons = [], []
+    for _ in range(rounds):
+        offs.append(off())
+        ons.append(on())
+    return median(offs), median(ons)
+
+
+# -- absolute deadlines and the final spin ---------------------------------------------------------------
+class RelativeSleepClock(MonotonicClock):
+    """The naive loop: ``sleep(period − time since the last wake-up)``, ignoring the deadline grid."""
+
+    def __init__(self, period_s: float) -> None:
+        super().__init__(spin_s=0.0)
+        self.period_s = period_s
+        self._last = time.monotonic()
+
+    def wait_until(self, deadline_s: float) -> float:
+        time.sleep(max(0.0, self.period_s - (time.monotonic() - self._last)))
+        self._last = time.monotonic()
+        return 0.0
+
+
+def tick_rate_hz(bench: Bench, clock: Clock) -> float:
+    """Ticks per second between the first and the last wake-up of a run."""
+    wakeups: list[float] = []
+    bench.run(clock, lambda record: wakeups.append(record.time_s))
+    return (len(wakeups) - 1) / (wakeups[-1] - wakeups[0])
+
+
+def deadlines(bench: Bench) -> Effect:
+    period = bench.calibration.robot.control_period_s
+    relative, absolute = alternate(
+        bench.rounds,
+        lambda: tick_rate_hz(bench, RelativeSleepClock(period)),
+        lambda: tick_rate_hz(bench, MonotonicClock()),
+    )
+    rate = 1.0 / period
+    return Effect(
+        "absolute deadlines (vs sleep(period − work))",
+        f"tick rate reached, {rate:g} Hz asked",
+        f"{relative:.2f} Hz ({(relative / rate - 1) * 100:+.2f} %)",
+        f"{absolute:.2f} Hz ({(absolute / rate - 1) * 100:+.2f} %)",
+        f"drift {abs(relative - rate) / rate * 3600:.0f} s/h → {abs(absolute - rate) / rate * 3600:.1f} s/h",
+    )
+
+
+def final_spin(bench: Bench) -> list[Effect]:
+    figures: dict[str, dict[float, list[float]]] = {"p50": {}, "p99": {}, "cpu": {}}
+    for _ in range(bench.rounds):
+        for spin in (0.0, 0.0002):
+            timing, cpu = bench.run(MonotonicClock(spin_s=spin))
+            figures["p50"].setdefault(spin, []).append(timing.lateness_p50_us)
+            figures["p99"].setdefault(spin, []).append(timing.lateness_p99_us)
+            figures["cpu"].setdefault(spin, []).append(cpu)
+    off = {k: median(v[0.0]) for k, v in figures.items()}
+    on = {k: median(v[0.0002]) for k, v in figures.items()}
+    return [
+        Effect(
+            "final spin of 200 µs before the deadline (vs sleeping to it)",
+            "wake-up lateness p50 / p99",
+            f"{off['p50']:.0f} / {off['p99']:.0f} µs",
+            f"{on['p50']:.0f} / {on['p99']:.0f} µs",
+            f"p50 −{off['p50'] - on['p50']:.0f} µs, p99 −{off['p99'] - on['p99']:.0f} µs; CPU per tick "
+            f"{off['cpu']:.0f} → {on['cpu']:.0f} µs",
+        )
+    ]
+
+
+# -- gc.freeze ---------------------------------------------------------------------------------------------
+@contextlib.contextmanager
+def collections_seen() -> Iterator[dict[str, float]]:
+    """Counts the collections of every generation and the longest pause while the block runs."""
+    seen = {"gen0": 0.0, "gen1": 0.0, "gen2": 0.0, "max_pause_us": 0.0}
+    started = [0.0]
+
+    def callback(phase: str, info: dict[str, int]) -> None:
+        if phase == "start":
+            started[0] = time.perf_counter()
+            return
+        seen[f"gen{info['generation']}"] += 1
+        seen["max_pause_us"] = max(seen["max_pause_us"], (time.perf_counter() - started[0]) * 1e6)
+
+    gc.callbacks.append(callback)
+    try:
+        yield seen
+    finally:
+        gc.callbacks.remove(callback)
+
+
+def full_collection_ms() -> float:
+    started = time.perf_counter()
+    gc.collect()
+    return (time.perf_counter() - started) * 1e3
+
+
+def gc_freeze(bench: Bench) -> list[Effect]:
+    import rerun  # noqa: F401 - the heap of a run with the live view: every module a run imports
+
+    import salamander_rt.viz.live  # noqa: F401
+
+    gc.unfreeze()
+    unfrozen = median([full_collection_ms() for _ in range(3)])
+    tracked = len(gc.get_objects())
+    with collections_seen() as off_seen:
+        bench.run(ScaledClock(10.0))
+    gc.freeze()
+    frozen = median([full_collection_ms() for _ in range(3)])
+    with collections_seen() as on_seen:
+        bench.run(ScaledClock(10.0))
+    gc.unfreeze()
+    return [
+        Effect(
+            "gc.freeze() after start-up",
+            f"pause of a full collection ({tracked} tracked objects)",
+            f"{unfrozen:.1f} ms",
+            f"{frozen:.2f} ms",
+            f"{unfrozen / max(frozen, 1e-6):.0f} × shorter",
+            f"collections in {bench.ticks} ticks (gen0/1/2, longest pause): off "
+            f"{off_seen['gen0']:.0f}/{off_seen['gen1']:.0f}/{off_seen['gen2']:.0f}, {off_seen['max_pause_us']:.0f} µs; "
+            f"on {on_seen['gen0']:.0f}/{on_seen['gen1']:.0f}/{on_seen['gen2']:.0f}, {on_seen['max_pause_us']:.0f} µs",
+        )
+    ]
+
+
+# -- the recorder off the control thread -----------------------------------------------------------------
+def inline_writer(recorder: Recorder) -> Callable[[TickRecord], None]:
+    """The recorder's encoding done by the control thread itself (the design we did not choose)."""
+
+    def write(record: TickRecord) -> None:
+        recorder._write_tick(record)  # measuring the writer's own work on this thread
+        recorder._file.flush()
+
+    return write
+
+
+def recorder_placement(bench: Bench) -> list[Effect]:
+    modes = ("none", "inline", "thread", "process")
+    figures: dict[str, list[tuple[float, float]]] = {mode: [] for mode in modes}
+    with tempfile.TemporaryDirectory() as tmp:
+        for r in range(bench.rounds):
+            for mode in modes:
+                path = Path(tmp) / f"{mode}{r}.mcap"
+                process = mode == "process"
+                recorder = open_recorder(path, bench.calibration, "canned", "policy", 0.0, {}, process=process)
+                observer: Callable[[TickRecord], None] | None = recorder.put
+                if mode == "none":
+                    observer = None
+                elif mode == "inline":
+                    assert isinstance(recorder, Recorder)
+                    observer = inline_writer(recorder)
+                timing, _ = bench.run(ScaledClock(5.0), observer)
+                recorder.close()
+                figures[mode].append((timing.compute_p50_us, timing.compute_p99_us))
+    p50 = {mode: median([f[0] for f in values]) for mode, values in figures.items()}
+    p99 = {mode: median([f[1] for f in values]) for mode, values in figures.items()}
+
+    def cells(mode: str) -> str:
+        return f"{p50[mode]:.0f} / {p99[mode]:.0f} µs"
+
+    def bought(before: str, after: str) -> str:
+        return f"p50 {p50[after] - p50[before]:+.0f} µs, p99 {p99[after] - p99[before]:+.0f} µs"
+
+    baseline = f"no recorder at all: {cells('none')}"
+    return [
+        Effect(
+            "MCAP encoding on a writer thread (vs on the control thread)",
+            "compute per tick p50 / p99 (loop at 5 × speed)",
+            cells("inline"),
+            cells("thread"),
+            bought("inline", "thread"),
+            baseline,
+        ),
+        Effect(
+            "MCAP writer in its own process (vs a writer thread): real-time runs and the daemon",
+            "compute per tick p50 / p99 (loop at 5 × speed)",
+            cells("thread"),
+            cells("process"),
+            bought("thread", "process"),
+            f"{baseline} — what is left is flattening the tick and the queue's feeder thread",
+        ),
+    ]
+
+
+# -- the daemon's real-time options --------------------------------------------------------------------
+def wakeup_latency(bench: Bench) -> list[Effect]:
+    def run(limited: bool) -> TimingSummary:
+        if limited and not limit_cpu_wakeup_latency(0):
+            raise NotPermitted(
+                "CPU wake-up latency 0", "/dev/cpu_dma_latency is not writable (needs root or a udev rule)"
+            )
+        try:
+            return bench.run(MonotonicClock())[0]
+        finally:
+            release_cpu_wakeup_latency()
+
+    offs, ons = [], []
+    for _ in range(bench.rounds):
+        offs.append(run(False))
+        ons.append(run(True))
+    compute = (median([t.compute_p50_us for t in offs]), median([t.compute_p50_us for t in ons]))
+    compute99 = (median([t.compute_p99_us for t in offs]), median([t.compute_p99_us for t in ons]))
+    late = (median([t.lateness_p99_us for t in offs]), median([t.lateness_p99_us for t in ons]))
+    return [
+        Effect(
+            "CPU wake-up latency 0 (daemon.cpu_wakeup_latency_us = 0, /dev/cpu_dma_latency)",
+            "compute per tick p50 / p99; wake-up lateness p99",
+            f"{compute[0]:.0f} / {compute99[0]:.0f} µs; {late[0]:.0f} µs",
+            f"{compute[1]:.0f} / {compute99[1]:.0f} µs; {late[1]:.0f} µs",
+            f"compute p50 {compute[0] / max(compute[1], 1e-6):.1f} × faster",
+            "the CPU no longer halts between ticks, so it wakes warm and at once (costs idle power)",
+        )
+    ]
+
+
+@contextlib.contextmanager
+def background_load(processes: int) -> Iterator[None]:
+    """``processes`` busy loops at normal priority: the rest of a robot computer's work."""
+    load = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(processes)]
+    try:
+        time.sleep(0.5)
+        yield
+    finally:
+        for process in load:
+            process.kill()
+            process.wait()
+
+
+def normal_scheduling() -> None:
+    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+
+def sched_fifo(bench: Bench) -> list[Effect]:
+    offs, ons = [], []
+    with background_load(os.cpu_count() or 2):
+        for _ in range(bench.rounds):
+            offs.append(bench.run(MonotonicClock())[0])
+            if not use_realtime_priority(20, "bench loop"):
+                raise NotPermitted("SCHED_FIFO 20", "not permitted (needs root or LimitRTPRIO)")
+            try:
+                ons.append(bench.run(MonotonicClock())[0])
+            finally:
+                normal_scheduling()
+    p99 = (median([t.lateness_p99_us for t in offs]), median([t.lateness_p99_us for t in ons]))
+    worst = (max(t.lateness_max_us for t in offs), max(t.lateness_max_us for t in ons))
+    return [
+        Effect(
+            "SCHED_FIFO 20 for the control thread (daemon.realtime_priority)",
+            f"wake-up lateness p99 / max, {os.cpu_count()} busy processes beside the loop",
+            f"{p99[0]:.0f} / {worst[0]:.0f} µs",
+            f"{p99[1]:.0f} / {worst[1]:.0f} µs",
+            f"p99 {p99[0] / max(p99[1], 1e-6):.0f} × lower",
+        )
+    ]
+
+
+def unlock_memory() -> None:
+    libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+    libc.munlockall()
+
+
+def page_faults(bench: Bench) -> float:
+    """Minor page faults per 1000 ticks of a run."""
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    bench.run(ScaledClock(10.0))
+    return (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / bench.ticks * 1000
+
+
+def mlockall(bench: Bench) -> list[Effect]:
+    faults_off = page_faults(bench)
+    if not lock_memory():
+        raise NotPermitted("mlockall", "not permitted (needs root or LimitMEMLOCK)")
+    try:
+        faults_on = page_faults(bench)
+    finally:
+        unlock_memory()
+    return [
+        Effect(
+            "mlockall (daemon.mlockall)",
+            "minor page faults per 1000 ticks",
+            f"{faults_off:.0f}",
+            f"{faults_on:.0f}",
+            f"{faults_off - faults_on:+.0f}",
+            "locked pages are never paged out; faults on memory new to the process remain (allocator growth)",
+        )
+    ]
+
+
+def measure(quick: bool) -> Section:
+    calibration = load_calibration()
+    bench = Bench(calibration, record_walk(calibration), ticks=200 if quick else 600, rounds=1 if quick else 2)
+    effects = [deadlines(bench)]
+    for measure_effect in (final_spin, gc_freeze, recorder_placement, wakeup_latency, sched_fifo, mlockall):
+        try:
+            effects += measure_effect(bench)
+        except NotPermitted as exc:
+            effects.append(Effect(exc.change, "—", "—", "not measured", str(exc)))
+    return Section("loop optimisations, off and on", effects=effects)
+
+
+if __name__ == "__main__":
+    main(measure, "loop optimisations")
