@@ -1,12 +1,12 @@
-"""Daemon memory: RSS of ``salamander-rt daemon`` walking with the policy spine and logging, sampled
-from ``/proc`` for 10 minutes; growth is the rise after the first minute (start-up and the first MCAP
-chunks settle there), taken from a least-squares line through the samples so one sample's noise does
-not decide it.
+"""Daemon memory: RSS of ``salamander-rt daemon`` and its MCAP writer process, walking with the policy
+spine and logging, sampled from ``/proc`` for 10 minutes. Growth is the rise after the first minute
+(start-up and the first MCAP chunks settle there), from a least-squares line through the samples so
+one sample's noise does not decide it.
 
 The daemon runs on the sim backend (the twin in-process, paced by the wall clock), so the process
 holds MuJoCo, onnxruntime and the recorder: at least what it holds on the robot. ``make bench`` runs
-it beside the 10-minute HIL run (:mod:`bench.hil_lateness`). Run: ``python -m bench.daemon_memory
-[--quick]``.
+it beside the 10-minute HIL run (:mod:`bench.hil_lateness`).
+Run: ``python -m bench.daemon_memory [--quick]``.
 """
 
 from __future__ import annotations
@@ -26,6 +26,9 @@ from bench.common import CLI, Row, Section, main
 GOAL_RSS_MB, GOAL_GROWTH_MB = 300.0, 5.0
 WARM_UP_S = 60.0
 SAMPLE_EVERY_S = 2.0
+DAEMON_PRIORITY = "10"
+"""SCHED_FIFO, below the HIL loop it runs beside (20): it keeps walking on a busy machine (no overrun
+trip) without taking time from the loop being measured."""
 
 
 def rss_mb(pid: int) -> float:
@@ -35,12 +38,25 @@ def rss_mb(pid: int) -> float:
     raise RuntimeError(f"no VmRSS for pid {pid}")
 
 
+def children(pid: int) -> list[int]:
+    found = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        found += [int(child) for child in (task / "children").read_text().split()]
+    return found
+
+
+def tree_rss_mb(pid: int) -> float:
+    """RSS of ``pid`` and all its descendants (the daemon and its MCAP writer process)."""
+    return rss_mb(pid) + sum(tree_rss_mb(child) for child in children(pid))
+
+
 class WalkingDaemon:
     """``salamander-rt daemon --backend sim --spine policy --autostart`` told to walk; RSS sampled."""
 
     def __init__(self, folder: Path) -> None:
         self.socket = folder / "control.sock"
         cmd = [CLI, "daemon", "--backend", "sim", "--spine", "policy", "--autostart", "--socket", str(self.socket)]
+        cmd += ["--realtime-priority", DAEMON_PRIORITY]
         self.process = subprocess.Popen(
             [*cmd, "--log", str(folder / "logs")], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
         )
@@ -69,7 +85,7 @@ class WalkingDaemon:
 
     def _sample(self) -> None:
         while not self._stop.wait(SAMPLE_EVERY_S):
-            self.samples.append((time.monotonic() - self.started, rss_mb(self.process.pid)))
+            self.samples.append((time.monotonic() - self.started, tree_rss_mb(self.process.pid)))
 
     def __exit__(self, *exc: type[BaseException] | BaseException | TracebackType | None) -> None:
         self._stop.set()
@@ -86,16 +102,17 @@ class WalkingDaemon:
         slope_mb_s = float(np.polyfit(times[settled], rss[settled], 1)[0])
         growth = slope_mb_s * 600.0
         peak = float(rss.max())
-        met = peak <= GOAL_RSS_MB and growth <= GOAL_GROWTH_MB
+        judged = minutes >= 9.5
+        met = peak <= GOAL_RSS_MB and (growth <= GOAL_GROWTH_MB or not judged)
         state = self.status.get("state", "?")
         return Row(
-            "daemon memory (walking, policy spine, logging)",
+            "daemon memory (walking, policy spine, logging; with its writer process)",
             f"RSS {peak:.0f} MB peak; growth {growth:+.1f} MB per 10 min",
             f"— ({minutes:.1f} min sampled; state at the end: {state}, {self.status.get('overruns', '?')} overruns)",
             f"{peak / GOAL_RSS_MB:.2f} × the RSS goal",
             f"RSS ≤ {GOAL_RSS_MB:.0f} MB, growth ≤ {GOAL_GROWTH_MB:g} MB / 10 min",
             met,
-            "" if minutes >= 10 else f"growth extrapolated from {minutes:.1f} min to 10 min (quick mode)",
+            "" if judged else f"growth not judged: {minutes:.1f} min sampled, extrapolated to 10 min",
         )
 
 

@@ -60,13 +60,21 @@ class RecorderProcess:
         )
         self._process.start()
         self._closed = False
-        try:
-            status, detail = self._replies.get(timeout=START_TIMEOUT_S)
-        except queue.Empty:
-            status, detail = "error", f"the writer process did not start within {START_TIMEOUT_S:g} s"
+        status, detail = self._wait_for_start()
         if status != "ready":
             self._process.join(timeout=5)
             raise SalamanderError(f"cannot write the log {spec.path}: {detail}")
+
+    def _wait_for_start(self) -> tuple[str, str]:
+        deadline = time.monotonic() + START_TIMEOUT_S
+        while time.monotonic() < deadline:
+            try:
+                status, detail = self._replies.get(timeout=POLL_S)
+                return str(status), str(detail)
+            except queue.Empty:
+                if not self._process.is_alive():
+                    return "error", f"the writer process ended at start-up (exit code {self._process.exitcode})"
+        return "error", f"the writer process did not start within {START_TIMEOUT_S:g} s"
 
     # -- the loop's side: never blocks ---------------------------------------------------------------
     def put(self, record: TickRecord) -> None:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import logging
 import math
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,8 +44,9 @@ class TickTimer:
         self.period_s = period_s
         self.origin_s = origin_s
         self.overruns = 0
-        self._lateness: deque[float] = deque(maxlen=HISTORY_TICKS)
-        self._compute: deque[float] = deque(maxlen=HISTORY_TICKS)
+        self._history = np.zeros((HISTORY_TICKS, 2))
+        """Ring of ``(lateness_s, compute_s)`` per tick, allocated once: the daemon's memory stays flat."""
+        self._recorded = 0
         self._last_warning_s = -math.inf
         self._unreported = 0
 
@@ -55,8 +55,9 @@ class TickTimer:
 
     def finish_tick(self, slot: int, lateness_s: float, compute_s: float, now_s: float) -> int:
         """Record the tick that ran in ``slot``; return the slot of the next tick."""
-        self._lateness.append(lateness_s)
-        self._compute.append(compute_s)
+        row = self._history[self._recorded % HISTORY_TICKS]
+        row[0], row[1] = lateness_s, compute_s
+        self._recorded += 1
         next_slot = slot + 1
         if now_s > self.deadline(next_slot):
             missed = math.ceil((now_s - self.deadline(next_slot)) / self.period_s - 1e-9)
@@ -72,17 +73,19 @@ class TickTimer:
         return next_slot
 
     def summary(self) -> TimingSummary:
-        if not self._lateness:
+        if not self._recorded:
             return TimingSummary()
-        late50, late99, late999 = np.percentile(np.asarray(self._lateness) * 1e6, PERCENTILES)
-        work50, work99, work999 = np.percentile(np.asarray(self._compute) * 1e6, PERCENTILES)
+        history = self._history[: min(self._recorded, HISTORY_TICKS)] * 1e6
+        late50, late99, late999 = np.percentile(history[:, 0], PERCENTILES)
+        work50, work99, work999 = np.percentile(history[:, 1], PERCENTILES)
+        late_max, work_max = history.max(axis=0)
         return TimingSummary(
             lateness_p50_us=float(late50),
             lateness_p99_us=float(late99),
             lateness_p999_us=float(late999),
-            lateness_max_us=max(self._lateness) * 1e6,
+            lateness_max_us=float(late_max),
             compute_p50_us=float(work50),
             compute_p99_us=float(work99),
             compute_p999_us=float(work999),
-            compute_max_us=max(self._compute) * 1e6,
+            compute_max_us=float(work_max),
         )
