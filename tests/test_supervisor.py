@@ -165,3 +165,11 @@ def test_rate_limit_allows_for_the_time_an_overrun_took(calibration: Calibration
     stalled = sup.apply(one(0.5), frame(stamp_s=2.0)).position_rad  # a 1 s stall allows 3 periods at most
     assert stalled[0] == pytest.approx(0.055)
     assert [t.check for t in sup.collect()] == ["rate"]
+
+
+def test_a_bad_cpu_wakeup_latency_names_the_key(edit: EditFn) -> None:
+    path = edit("robot.toml", "cpu_wakeup_latency_us = -1", "cpu_wakeup_latency_us = -5", 1)
+    with pytest.raises(ConfigError, match=r"daemon\.cpu_wakeup_latency_us: .*-5"):
+        load_calibration(path)
+    path = edit("robot.toml", "cpu_wakeup_latency_us = -5", "cpu_wakeup_latency_us = 0", 1)
+    assert load_calibration(path).robot.daemon.cpu_wakeup_latency_us == 0

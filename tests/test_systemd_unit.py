@@ -63,7 +63,7 @@ def test_the_unit_allows_the_serial_device_and_real_time() -> None:
     assert s["Type"] == ["notify"] and s["Restart"] == ["on-failure"] and "WatchdogSec" in s
     assert "RestrictRealtime" not in s and "CPUSchedulingPolicy" not in s and "PrivateUsers" not in s
     assert s["LimitRTPRIO"] and s["LimitMEMLOCK"] == ["infinity"]
-    assert s["SupplementaryGroups"] == ["dialout"] and s["DeviceAllow"] == ["char-ttyUSB rw"]
+    assert s["SupplementaryGroups"] == ["dialout"] and s["DeviceAllow"] == ["char-ttyUSB rw", "/dev/cpu_dma_latency w"]
     assert s["BindsTo"] == ["dev-u2d2.device"]
     assert "StartLimitBurst" in s and "StartLimitIntervalSec" in s
 
