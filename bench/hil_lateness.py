@@ -33,6 +33,10 @@ def free_udp_port() -> int:
         return int(probe.getsockname()[1])
 
 
+def duration(seconds: float) -> str:
+    return f"{seconds / 60:g} min" if seconds >= 60 else f"{seconds:g} s"
+
+
 def hil_run(folder: Path, seconds: float, attached: bool) -> dict[str, Any]:
     """One ``run`` on the emulator; its ``--json`` metrics."""
     mocap = f"127.0.0.1:{free_udp_port()}"
@@ -62,8 +66,8 @@ def measure(quick: bool, attached_s: float | None = None) -> Section:
     row = Row(
         "loop wake-up lateness at 100 Hz, HIL, logging + Rerun saving on",
         f"p99 {p99:.0f} µs, p99.9 {p999:.0f} µs, max {on['lateness_max_us']:.0f} µs, "
-        f"{overruns} overruns in {attached_s / 60:g} min",
-        f"nothing attached ({bare_s:g} s): p99 {bare['lateness_p99_us']:.0f} µs, "
+        f"{overruns} overruns in {duration(attached_s)}",
+        f"nothing attached ({duration(bare_s)}): p99 {bare['lateness_p99_us']:.0f} µs, "
         f"p99.9 {bare['lateness_p999_us']:.0f} µs, {bare['overruns']} overruns",
         f"p99 {p99 / max(bare['lateness_p99_us'], 1.0):.2f} × bare",
         f"p99 ≤ {GOAL_P99_US:.0f} µs, p99.9 ≤ {GOAL_P999_US / 1000:g} ms, 0 overruns in 10 min",

@@ -37,6 +37,7 @@ from salamander_rt.eval.logging_session import open_recorder
 from salamander_rt.realtime import (
     limit_cpu_wakeup_latency,
     lock_memory,
+    pin_thread,
     release_cpu_wakeup_latency,
     use_realtime_priority,
 )
@@ -303,26 +304,51 @@ def normal_scheduling() -> None:
 
 
 def sched_fifo(bench: Bench) -> list[Effect]:
-    offs, ons = [], []
+    """SCHED_FIFO under background load, then CPU pinning on top of it."""
+    runs: dict[str, list[TimingSummary]] = {"normal": [], "fifo": [], "pinned": []}
+    every_cpu = os.sched_getaffinity(0)
+    last_cpu = (max(every_cpu),)
     with background_load(os.cpu_count() or 2):
         for _ in range(bench.rounds):
-            offs.append(bench.run(MonotonicClock())[0])
+            runs["normal"].append(bench.run(MonotonicClock())[0])
             if not use_realtime_priority(20, "bench loop"):
                 raise NotPermitted("SCHED_FIFO 20", "not permitted (needs root or LimitRTPRIO)")
             try:
-                ons.append(bench.run(MonotonicClock())[0])
+                runs["fifo"].append(bench.run(MonotonicClock())[0])
+                pin_thread(last_cpu, "bench loop")
+                runs["pinned"].append(bench.run(MonotonicClock())[0])
             finally:
+                os.sched_setaffinity(0, every_cpu)
                 normal_scheduling()
-    p99 = (median([t.lateness_p99_us for t in offs]), median([t.lateness_p99_us for t in ons]))
-    worst = (max(t.lateness_max_us for t in offs), max(t.lateness_max_us for t in ons))
+
+    def late(mode: str) -> str:
+        p99 = median([t.lateness_p99_us for t in runs[mode]])
+        return f"{p99:.0f} / {max(t.lateness_max_us for t in runs[mode]):.0f} µs"
+
+    def compute(mode: str) -> float:
+        return median([t.compute_p99_us for t in runs[mode]])
+
+    ratio = median([t.lateness_p99_us for t in runs["normal"]]) / max(
+        median([t.lateness_p99_us for t in runs["fifo"]]), 1e-6
+    )
+    busy = f"{os.cpu_count()} busy processes beside the loop"
     return [
         Effect(
             "SCHED_FIFO 20 for the control thread (daemon.realtime_priority)",
-            f"wake-up lateness p99 / max, {os.cpu_count()} busy processes beside the loop",
-            f"{p99[0]:.0f} / {worst[0]:.0f} µs",
-            f"{p99[1]:.0f} / {worst[1]:.0f} µs",
-            f"p99 {p99[0] / max(p99[1], 1e-6):.0f} × lower",
-        )
+            f"wake-up lateness p99 / max, {busy}",
+            late("normal"),
+            late("fifo"),
+            f"p99 {ratio:.0f} × lower",
+        ),
+        Effect(
+            f"CPU affinity {last_cpu[0]} on top of SCHED_FIFO (daemon.cpu_affinity)",
+            f"compute per tick p99; wake-up lateness p99 / max, {busy}",
+            f"{compute('fifo'):.0f} µs; {late('fifo')}",
+            f"{compute('pinned'):.0f} µs; {late('pinned')}",
+            f"compute p99 {compute('pinned') - compute('fifo'):+.0f} µs",
+            "the busy processes may still run on that CPU between ticks; isolating it (isolcpus) is the "
+            "next step on a robot computer",
+        ),
     ]
 
 

@@ -24,7 +24,7 @@ from salamander_rt.eval.recorder_process import RecorderProcess
 from salamander_rt.eval.walk import run_walk
 from salamander_rt.record.inspect import inspect_log
 from salamander_rt.record.tick import TickRecord
-from salamander_rt.record.tickrow import decode, encode
+from salamander_rt.record.tickrow import decode, encode, pack, unpack
 from tests.hil import CLI
 
 
@@ -62,6 +62,8 @@ def same_record(a: TickRecord, b: TickRecord) -> None:
 def test_a_tick_row_round_trips_exactly(records: list[TickRecord]) -> None:
     for record in records[::50]:
         same_record(decode(encode(record)), record)
+        same_record(unpack(pack(record)), record)
+        assert len(pack(record)) < 1024, "a tick frame stays far below PIPE_BUF (atomic pipe writes)"
     import dataclasses
 
     bare = dataclasses.replace(records[10], mocap=None)
@@ -134,7 +136,27 @@ def test_kill_9_of_the_control_process_still_gives_a_finished_log(tmp_path: Path
         time.sleep(0.2)
     report = inspect_log(path)
     assert report.finished
-    assert "died" in report.metadata["run_summary"]["outcome"]
+    assert "ended without closing the log" in report.metadata["run_summary"]["outcome"]
     last = max(s for t, s, _ in messages(path) if t == "/joint_states")
     assert (killed_ns - last) / 1e9 <= 0.1, "everything the control process queued reached the file"
     os.killpg(proc.pid, signal.SIGKILL)  # nothing of the run is left behind
+
+
+def test_a_stalled_writer_costs_drops_never_a_wait(records: list[TickRecord], tmp_path: Path) -> None:
+    spec = LogSpec(tmp_path / "stalled.mcap", load_calibration(), "sim", "sine", 0.0, time.time_ns(), {})
+    recorder = RecorderProcess(spec)
+    os.kill(recorder._process.pid, signal.SIGSTOP)  # the writer gets no CPU at all
+    try:
+        started = time.perf_counter()
+        for _ in range(20):  # far more than the pipe holds
+            for record in records:
+                recorder.put(record)
+        elapsed = time.perf_counter() - started
+    finally:
+        os.kill(recorder._process.pid, signal.SIGCONT)
+    assert recorder.dropped > 0
+    assert elapsed / (20 * len(records)) < 1e-3, "put never waits for the writer"
+    dropped = recorder.dropped
+    recorder.close({"outcome": "completed"})
+    report = inspect_log(spec.path)
+    assert report.finished and report.dropped == dropped == recorder.dropped

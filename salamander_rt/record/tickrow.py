@@ -7,10 +7,13 @@ Layout, ``J`` joints (joint-table order)::
      mocap present, capture_time_s, valid, error_m, x, y, z, qw, qx, qy, qz, health present,
      position (J), velocity (J), load (J), stale (J), voltage (J), temperature (J), command (J)]
 
-The run phase and the mocap body name travel beside the row as strings (see :func:`encode`).
+:func:`pack` makes the bytes of one tick for the writer process's pipe: ``len(phase)``,
+``len(body)`` (one byte each), the two UTF-8 strings (run phase, mocap body) and the row.
 """
 
 from __future__ import annotations
+
+import struct
 
 import numpy as np
 from numpy.typing import NDArray
@@ -25,6 +28,7 @@ BLOCKS = 7
 
 Item = tuple[str, str | None, NDArray[np.float64]]
 """``(run_phase, mocap body or None, row)``."""
+_LENGTHS = struct.Struct("BB")
 
 
 def width(joints: int) -> int:
@@ -78,3 +82,18 @@ def decode(item: Item) -> TickRecord:
         float(row[4]),
         int(row[5]),
     )
+
+
+def pack(record: TickRecord) -> bytes:
+    phase, body, row = encode(record)
+    names = phase.encode(), (body or "").encode()
+    return _LENGTHS.pack(len(names[0]), len(names[1])) + names[0] + names[1] + row.tobytes()
+
+
+def unpack(data: bytes) -> TickRecord:
+    phase_len, body_len = _LENGTHS.unpack_from(data)
+    start = _LENGTHS.size
+    phase = data[start : start + phase_len].decode()
+    body = data[start + phase_len : start + phase_len + body_len].decode() or None
+    row = np.frombuffer(data, dtype=np.float64, offset=start + phase_len + body_len)
+    return decode((phase, body, row))
