@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 
 from salamander_rt.servos.specs import RAD_PER_TICK, SPEED_RAD_S_PER_UNIT
 from salamander_rt.servos.units import (
+    JointQuantizer,
     baud_from_register,
     baud_to_register,
     decode_signed_10bit,
@@ -40,6 +41,20 @@ def test_ticks_round_trip(tick: int, sign: int, offset: float) -> None:
 @given(st.floats(-2.5, 2.5))
 def test_quantization_error_is_at_most_half_a_tick(angle: float) -> None:
     assert abs(quantize_rad(angle) - angle) <= RAD_PER_TICK / 2 + 1e-12
+
+
+def test_joint_quantizer_equals_quantize_rad_bit_for_bit() -> None:
+    rng = np.random.default_rng(1)
+    sign = np.array([1, -1, 1, -1, 1, -1, 1, -1, 1])
+    offset = rng.uniform(-0.3, 0.3, 9)
+    quantizer = JointQuantizer(sign, offset)
+    half_ticks = (np.arange(-520, 520) + 0.5) * RAD_PER_TICK  # (near-)ties, and past both ends
+    for angle in [*rng.uniform(-3.0, 3.0, (500, 9)), *np.resize(half_ticks, (len(half_ticks) // 9, 9))]:
+        out = np.empty(9)
+        assert quantizer.quantize(angle, out=out) is out
+        np.testing.assert_array_equal(out, quantize_rad(angle, sign, offset), strict=True)
+        assert quantizer.quantize(angle.copy(), out=angle) is angle  # in place
+        np.testing.assert_array_equal(angle, out)
 
 
 def test_sign_flips_direction() -> None:

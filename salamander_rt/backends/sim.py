@@ -16,7 +16,7 @@ from salamander_rt.backends.frames import JointCommand, SensorFrame
 from salamander_rt.config import Calibration
 from salamander_rt.mocap.base import MocapPose, MocapSource
 from salamander_rt.servos.specs import LOAD_FRACTION_PER_UNIT, SPEED_RAD_S_PER_UNIT
-from salamander_rt.servos.units import quantize_rad
+from salamander_rt.servos.units import JointQuantizer, round_to_unit
 from salamander_rt.sim.twin import Twin, substeps_per_period
 
 
@@ -58,8 +58,11 @@ class SimBackend(Backend):
         self.twin = twin if twin is not None else Twin(calibration)
         self.substeps = substeps_per_period(calibration.robot.control_period_s, self.twin.timestep_s)
         joints = calibration.robot.joints
-        self._sign = np.array([j.sign for j in joints], dtype=np.float64)
-        self._offset = np.array([j.zero_offset_rad for j in joints])
+        self._quantizer = JointQuantizer([j.sign for j in joints], [j.zero_offset_rad for j in joints])
+        self._goal = np.empty(len(joints))
+        """The quantized goal of the current write (the twin copies it into its controls)."""
+        self._never_stale = np.zeros(len(joints), dtype=bool)
+        self._never_stale.flags.writeable = False  # one array shared by every frame
         self._rest = np.array([j.rest_rad for j in joints])
         self._stall = self.twin.stall_torques_nm()
         self.spine_locked = spine_locked
@@ -82,16 +85,20 @@ class SimBackend(Backend):
         self.twin.set_torque_enabled(True)
 
     def _read(self) -> SensorFrame:
+        """Each of the frame's arrays is new (observers keep frames); the conversions work in place on them."""
         twin = self.twin
-        position = quantize_rad(twin.joint_positions_rad(), self._sign, self._offset)
-        velocity = np.round(twin.joint_velocities_rad_s() / SPEED_RAD_S_PER_UNIT) * SPEED_RAD_S_PER_UNIT
-        load = np.round(twin.servo_torques_nm() / self._stall / LOAD_FRACTION_PER_UNIT) * LOAD_FRACTION_PER_UNIT
-        return SensorFrame(
-            twin.time_s, position, velocity, np.clip(load, -1.0, 1.0), np.zeros(len(position), dtype=bool)
-        )
+        position = twin.joint_positions_rad()
+        self._quantizer.quantize(position, out=position)
+        velocity = round_to_unit(twin.joint_velocities_rad_s(), SPEED_RAD_S_PER_UNIT)
+        load = twin.servo_torques_nm()
+        np.divide(load, self._stall, out=load)
+        round_to_unit(load, LOAD_FRACTION_PER_UNIT)
+        np.maximum(load, -1.0, out=load)
+        np.minimum(load, 1.0, out=load)
+        return SensorFrame(twin.time_s, position, velocity, load, self._never_stale)
 
     def _write(self, command: JointCommand) -> None:
-        self.twin.set_goal(quantize_rad(command.position_rad, self._sign, self._offset))
+        self.twin.set_goal(self._quantizer.quantize(command.position_rad, out=self._goal))
         self.twin.step(self.substeps)
 
     def _disable_torque(self) -> None:

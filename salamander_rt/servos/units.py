@@ -46,6 +46,37 @@ def quantize_rad(angle_rad: ArrayLike, sign: ArrayLike = 1.0, zero_offset_rad: A
     return ticks_to_rad(rad_to_ticks(angle_rad, sign, zero_offset_rad), sign, zero_offset_rad)
 
 
+class JointQuantizer:
+    """:func:`quantize_rad` for one fixed set of per-joint signs and offsets, computed in place.
+
+    The per-tick paths (the sim backend's reads and writes) quantize 9 angles twice a tick; this does
+    it with seven ufuncs into a caller's buffer and no temporaries. The results equal
+    :func:`quantize_rad` bit for bit (``sign`` is ±1, so ``sign · (tick − 512) · step`` is the same
+    product as ``(tick − 512) · (sign · step)``, and clipping to ``−512…511`` before adding the centre
+    is the same as clipping to ``0…1023`` after)."""
+
+    def __init__(self, sign: ArrayLike, zero_offset_rad: ArrayLike) -> None:
+        self._signed_step = np.asarray(sign, dtype=np.float64) * RAD_PER_TICK
+        self._offset = np.asarray(zero_offset_rad, dtype=np.float64)
+
+    def quantize(self, angle_rad: NDArray[np.float64], out: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``quantize_rad(angle_rad, sign, zero_offset_rad)`` written to ``out`` (may be ``angle_rad``)."""
+        ticks = np.subtract(angle_rad, self._offset, out=out)
+        np.divide(ticks, self._signed_step, out=ticks)
+        np.rint(ticks, out=ticks)
+        np.maximum(ticks, -CENTER_TICK, out=ticks)
+        np.minimum(ticks, POSITION_TICKS - 1 - CENTER_TICK, out=ticks)
+        np.multiply(ticks, self._signed_step, out=ticks)
+        return np.add(ticks, self._offset, out=ticks)
+
+
+def round_to_unit(value: NDArray[np.float64], unit: float) -> NDArray[np.float64]:
+    """``value`` rounded (half to even) to a multiple of ``unit``, in place: what a register reports."""
+    np.divide(value, unit, out=value)
+    np.rint(value, out=value)
+    return np.multiply(value, unit, out=value)
+
+
 def decode_signed_10bit(raw: int) -> int:
     """Speed/load register value → signed units (+ = CCW, towards higher ticks)."""
     magnitude = raw & MAGNITUDE_MASK

@@ -28,6 +28,15 @@ def substeps_per_period(period_s: float, timestep_s: float) -> int:
     return n
 
 
+def _consecutive_as_slice(addresses: NDArray[np.intp]) -> slice | NDArray[np.intp]:
+    """``addresses`` as a slice when they are consecutive and ascending (indexing then gives a view, not a
+    copy); otherwise unchanged."""
+    start = int(addresses[0])
+    if np.array_equal(addresses, np.arange(start, start + len(addresses))):
+        return slice(start, start + len(addresses))
+    return addresses
+
+
 class Twin:
     """One MuJoCo model and data of the robot; goals in, named state out."""
 
@@ -41,10 +50,16 @@ class Twin:
         self._qpos = np.array([self.model.joint(n).qposadr[0] for n in names])
         self._dof = np.array([self.model.joint(n).dofadr[0] for n in names])
         self._act = np.array([self.model.actuator(n).id for n in names])
+        self._act_view = _consecutive_as_slice(self._act)
         self._stall = self.model.actuator_forcerange[self._act, 1].copy()
         self._gain = self.model.actuator_gainprm[self._act, 0].copy()
         self._damping = self.model.dof_damping[self._dof].copy()
+        self._active_damping = self._damping.copy()
+        """The back-EMF damping in force (zero while torque is off); :meth:`set_torque_enabled` sets it."""
         self._torso = self.model.body("front").id
+        self._torso_position = self.data.xpos[self._torso]
+        self._torso_quaternion = self.data.xquat[self._torso]
+        """Views into ``data`` (never reallocated), read once a tick by :meth:`torso_pose`."""
         self._root_qpos = self.model.joint("root").qposadr[0]
         self._spine_lock = self.model.equality("spine_lock").id
         self._floor = self.model.geom("floor").id
@@ -99,7 +114,7 @@ class Twin:
 
     def set_goal(self, goal_rad: NDArray[np.float64]) -> None:
         """Servo goal positions (rad, joint-table order), held until the next call."""
-        self.data.ctrl[self._act] = goal_rad
+        self.data.ctrl[self._act_view] = goal_rad
 
     def step(self, n_steps: int) -> None:
         mujoco.mj_step(self.model, self.data, nstep=n_steps)
@@ -112,7 +127,8 @@ class Twin:
         gain = np.where(mask, self._gain, 0.0)
         self.model.actuator_gainprm[self._act, 0] = gain
         self.model.actuator_biasprm[self._act, 1] = -gain
-        self.model.dof_damping[self._dof] = np.where(mask, self._damping, 0.0)
+        self._active_damping = np.where(mask, self._damping, 0.0)
+        self.model.dof_damping[self._dof] = self._active_damping
         self.torque_enabled = bool(mask.all())
 
     def set_torque_limit(self, fraction: NDArray[np.float64]) -> None:
@@ -137,22 +153,25 @@ class Twin:
         return bool(self.data.eq_active[self._spine_lock])
 
     def joint_positions_rad(self) -> NDArray[np.float64]:
-        return np.array(self.data.qpos[self._qpos], dtype=np.float64)
+        """A new array (indexing by the address array copies)."""
+        return self.data.qpos[self._qpos]
 
     def joint_velocities_rad_s(self) -> NDArray[np.float64]:
-        return np.array(self.data.qvel[self._dof], dtype=np.float64)
+        """A new array (indexing by the address array copies)."""
+        return self.data.qvel[self._dof]
 
     def servo_torques_nm(self) -> NDArray[np.float64]:
-        """Motor torque at the output shaft: drive minus back-EMF braking (what load estimates)."""
-        damping = self.model.dof_damping[self._dof] * self.data.qvel[self._dof]
-        return np.array(self.data.actuator_force[self._act] - damping, dtype=np.float64)
+        """Motor torque at the output shaft: drive minus back-EMF braking (what load estimates); a new array."""
+        torque = self.data.qvel[self._dof]
+        np.multiply(self._active_damping, torque, out=torque)
+        return np.subtract(self.data.actuator_force[self._act_view], torque, out=torque)
 
     def stall_torques_nm(self) -> NDArray[np.float64]:
         return np.array(self._stall, dtype=np.float64)
 
     def torso_pose(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """World position (m) and orientation quaternion (w, x, y, z) of the front segment."""
-        return self.data.xpos[self._torso].copy(), self.data.xquat[self._torso].copy()
+        return self._torso_position.copy(), self._torso_quaternion.copy()
 
     def foot_contacts(self) -> NDArray[np.bool_]:
         """Which feet touch the floor, in ``LEGS`` order (LF, RF, LH, RH)."""
