@@ -16,8 +16,12 @@ from salamander_rt.backends.frames import JointCommand, SensorFrame
 from salamander_rt.config import Calibration
 from salamander_rt.mocap.base import MocapPose, MocapSource
 from salamander_rt.servos.specs import LOAD_FRACTION_PER_UNIT, SPEED_RAD_S_PER_UNIT
-from salamander_rt.servos.units import JointQuantizer, round_to_unit
+from salamander_rt.servos.units import JointQuantizer, RegisterRounding
 from salamander_rt.sim.twin import Twin, substeps_per_period
+
+FULL_LOAD_UNITS = round(1.0 / LOAD_FRACTION_PER_UNIT)
+"""Load units of a ±1 estimate; ``FULL_LOAD_UNITS · LOAD_FRACTION_PER_UNIT`` is exactly 1.0, so clipping
+the units equals clipping the estimate to ±1."""
 
 
 class SimTorsoSource(MocapSource):
@@ -58,10 +62,19 @@ class SimBackend(Backend):
         self.twin = twin if twin is not None else Twin(calibration)
         self.substeps = substeps_per_period(calibration.robot.control_period_s, self.twin.timestep_s)
         joints = calibration.robot.joints
+        n = len(joints)
         self._quantizer = JointQuantizer([j.sign for j in joints], [j.zero_offset_rad for j in joints])
-        self._goal = np.empty(len(joints))
+        self._registers = RegisterRounding.stack(
+            [
+                self._quantizer.ticks_from_centre,
+                RegisterRounding(np.full(n, SPEED_RAD_S_PER_UNIT)),
+                RegisterRounding(np.full(n, LOAD_FRACTION_PER_UNIT), -FULL_LOAD_UNITS, FULL_LOAD_UNITS),
+            ]
+        )
+        """Present position (ticks from the centre), speed and load, as the rows of one block."""
+        self._goal = np.empty(n)
         """The quantized goal of the current write (the twin copies it into its controls)."""
-        self._never_stale = np.zeros(len(joints), dtype=bool)
+        self._never_stale = np.zeros(n, dtype=bool)
         self._never_stale.flags.writeable = False  # one array shared by every frame
         self._rest = np.array([j.rest_rad for j in joints])
         self._stall = self.twin.stall_torques_nm()
@@ -85,16 +98,16 @@ class SimBackend(Backend):
         self.twin.set_torque_enabled(True)
 
     def _read(self) -> SensorFrame:
-        """Each of the frame's arrays is new (observers keep frames); the conversions work in place on them."""
+        """The frame's three arrays are the rows of one new block (observers keep frames), converted in place
+        with one rounding pass for all three registers."""
         twin = self.twin
-        position = twin.joint_positions_rad()
-        self._quantizer.quantize(position, out=position)
-        velocity = round_to_unit(twin.joint_velocities_rad_s(), SPEED_RAD_S_PER_UNIT)
-        load = twin.servo_torques_nm()
-        np.divide(load, self._stall, out=load)
-        round_to_unit(load, LOAD_FRACTION_PER_UNIT)
-        np.maximum(load, -1.0, out=load)
-        np.minimum(load, 1.0, out=load)
+        registers = np.empty(self._registers.unit.shape)
+        position, velocity, load = registers
+        np.subtract(twin.joint_positions_rad(), self._quantizer.offset, out=position)
+        velocity[:] = twin.joint_velocities_rad_s()
+        np.divide(twin.servo_torques_nm(out=load, velocity_rad_s=velocity), self._stall, out=load)
+        self._registers.apply(registers)
+        np.add(position, self._quantizer.offset, out=position)
         return SensorFrame(twin.time_s, position, velocity, load, self._never_stale)
 
     def _write(self, command: JointCommand) -> None:

@@ -10,6 +10,8 @@ lower ticks); the signed value is then scaled by the unit and the calibration si
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -46,35 +48,52 @@ def quantize_rad(angle_rad: ArrayLike, sign: ArrayLike = 1.0, zero_offset_rad: A
     return ticks_to_rad(rad_to_ticks(angle_rad, sign, zero_offset_rad), sign, zero_offset_rad)
 
 
+class RegisterRounding:
+    """What registers can hold, applied in place: ``clip(rint(value / unit), low, high) · unit``.
+
+    ``unit``, ``low`` and ``high`` (in units) are arrays of the values' shape, built once, so that a
+    tick's conversion is five ufuncs on preallocated memory and no temporaries (rounding is half to
+    even, like ``np.round``)."""
+
+    def __init__(self, unit: ArrayLike, low: ArrayLike = -np.inf, high: ArrayLike = np.inf) -> None:
+        unit, low, high = np.broadcast_arrays(*(np.asarray(v, dtype=np.float64) for v in (unit, low, high)))
+        self.unit, self.low, self.high = unit.copy(), low.copy(), high.copy()
+
+    @classmethod
+    def stack(cls, rows: Sequence[RegisterRounding]) -> RegisterRounding:
+        """One rounding for a block whose rows are rounded as ``rows`` say."""
+        return cls(*(np.stack([getattr(r, name) for r in rows]) for name in ("unit", "low", "high")))
+
+    def apply(self, value: NDArray[np.float64]) -> NDArray[np.float64]:
+        np.divide(value, self.unit, out=value)
+        np.rint(value, out=value)
+        np.maximum(value, self.low, out=value)
+        np.minimum(value, self.high, out=value)
+        np.multiply(value, self.unit, out=value)
+        return value
+
+
 class JointQuantizer:
     """:func:`quantize_rad` for one fixed set of per-joint signs and offsets, computed in place.
 
-    The per-tick paths (the sim backend's reads and writes) quantize 9 angles twice a tick; this does
-    it with seven ufuncs into a caller's buffer and no temporaries. The results equal
-    :func:`quantize_rad` bit for bit (``sign`` is ±1, so ``sign · (tick − 512) · step`` is the same
-    product as ``(tick − 512) · (sign · step)``, and clipping to ``−512…511`` before adding the centre
-    is the same as clipping to ``0…1023`` after)."""
+    The sim backend quantizes 9 angles twice a tick; this does it into a caller's buffer without
+    temporaries. The results equal :func:`quantize_rad` bit for bit (``sign`` is ±1, so
+    ``sign · (tick − 512) · step`` is the same product as ``(tick − 512) · (sign · step)``, and
+    clipping to ``−512…511`` before adding the centre is the same as clipping to ``0…1023`` after)."""
 
     def __init__(self, sign: ArrayLike, zero_offset_rad: ArrayLike) -> None:
-        self._signed_step = np.asarray(sign, dtype=np.float64) * RAD_PER_TICK
-        self._offset = np.asarray(zero_offset_rad, dtype=np.float64)
+        self.offset = np.asarray(zero_offset_rad, dtype=np.float64)
+        self.ticks_from_centre = RegisterRounding(
+            np.asarray(sign, dtype=np.float64) * RAD_PER_TICK, -CENTER_TICK, POSITION_TICKS - 1 - CENTER_TICK
+        )
+        """Rounds ``angle − offset`` to whole ticks within the position range."""
 
     def quantize(self, angle_rad: NDArray[np.float64], out: NDArray[np.float64]) -> NDArray[np.float64]:
         """``quantize_rad(angle_rad, sign, zero_offset_rad)`` written to ``out`` (may be ``angle_rad``)."""
-        ticks = np.subtract(angle_rad, self._offset, out=out)
-        np.divide(ticks, self._signed_step, out=ticks)
-        np.rint(ticks, out=ticks)
-        np.maximum(ticks, -CENTER_TICK, out=ticks)
-        np.minimum(ticks, POSITION_TICKS - 1 - CENTER_TICK, out=ticks)
-        np.multiply(ticks, self._signed_step, out=ticks)
-        return np.add(ticks, self._offset, out=ticks)
-
-
-def round_to_unit(value: NDArray[np.float64], unit: float) -> NDArray[np.float64]:
-    """``value`` rounded (half to even) to a multiple of ``unit``, in place: what a register reports."""
-    np.divide(value, unit, out=value)
-    np.rint(value, out=value)
-    return np.multiply(value, unit, out=value)
+        np.subtract(angle_rad, self.offset, out=out)
+        self.ticks_from_centre.apply(out)
+        np.add(out, self.offset, out=out)
+        return out
 
 
 def decode_signed_10bit(raw: int) -> int:

@@ -154,17 +154,24 @@ class Twin:
 
     def joint_positions_rad(self) -> NDArray[np.float64]:
         """A new array (indexing by the address array copies)."""
-        return self.data.qpos[self._qpos]
+        positions: NDArray[np.float64] = self.data.qpos[self._qpos]
+        return positions
 
     def joint_velocities_rad_s(self) -> NDArray[np.float64]:
         """A new array (indexing by the address array copies)."""
-        return self.data.qvel[self._dof]
+        velocities: NDArray[np.float64] = self.data.qvel[self._dof]
+        return velocities
 
-    def servo_torques_nm(self) -> NDArray[np.float64]:
-        """Motor torque at the output shaft: drive minus back-EMF braking (what load estimates); a new array."""
-        torque = self.data.qvel[self._dof]
-        np.multiply(self._active_damping, torque, out=torque)
-        return np.subtract(self.data.actuator_force[self._act_view], torque, out=torque)
+    def servo_torques_nm(
+        self, out: NDArray[np.float64] | None = None, velocity_rad_s: NDArray[np.float64] | None = None
+    ) -> NDArray[np.float64]:
+        """Motor torque at the output shaft: drive minus back-EMF braking (what load estimates); written to
+        ``out`` if given, else to a new array. ``velocity_rad_s``: :meth:`joint_velocities_rad_s` if the
+        caller has it already."""
+        velocity = self.data.qvel[self._dof] if velocity_rad_s is None else velocity_rad_s
+        torque: NDArray[np.float64] = np.multiply(self._active_damping, velocity, out=out)
+        np.subtract(self.data.actuator_force[self._act_view], torque, out=torque)
+        return torque
 
     def stall_torques_nm(self) -> NDArray[np.float64]:
         return np.array(self._stall, dtype=np.float64)
