@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from salamander_rt.backends.base import State
-from salamander_rt.backends.frames import JointCommand, SensorFrame
+from salamander_rt.backends.frames import JointCommand, SensorFrame, all_finite
 from salamander_rt.backends.sim import SimBackend
 from salamander_rt.control.spine import OffSpine
 from salamander_rt.errors import BackendError, LifecycleError
@@ -105,6 +105,40 @@ def test_run_phases_and_safety_limits(calibration) -> None:  # type: ignore[no-u
     highs = np.array([j.max_rad for j in calibration.robot.joints])
     for r in records:
         assert np.all(r.command.position_rad >= lows) and np.all(r.command.position_rad <= highs)
+
+
+def test_kept_records_are_not_overwritten_by_later_ticks(calibration) -> None:  # type: ignore[no-untyped-def]
+    """The tick reuses its buffers; what it hands to observers must stay as it was (the recorder keeps it)."""
+    records: list[TickRecord] = []
+    snapshots = []
+
+    def keep(record: TickRecord) -> None:
+        records.append(record)
+        frame, pose = record.frame, record.mocap
+        assert pose is not None
+        arrays = (frame.position_rad, frame.velocity_rad_s, frame.load_estimate, record.command.position_rad)
+        snapshots.append([a.copy() for a in (*arrays, pose.position_m, pose.quaternion_wxyz)])
+
+    with SimBackend(calibration, spine_locked=True) as backend:
+        ControlLoop(backend, SimClock(), calibration.robot, OffSpine(), observer=keep).run(1.0)
+    for record, snapshot in zip(records, snapshots, strict=True):
+        frame, pose = record.frame, record.mocap
+        assert pose is not None
+        kept = (frame.position_rad, frame.velocity_rad_s, frame.load_estimate, record.command.position_rad)
+        for now, then in zip((*kept, pose.position_m, pose.quaternion_wxyz), snapshot, strict=True):
+            np.testing.assert_array_equal(now, then)
+    assert not records[0].frame.stale.flags.writeable  # shared by every frame, so nobody may write it
+
+
+def test_all_finite_agrees_with_isfinite() -> None:
+    for bad in (np.nan, np.inf, -np.inf):
+        for i in range(9):
+            values = np.zeros(9)
+            values[i] = bad
+            assert not all_finite(values)
+    with np.errstate(over="ignore"):
+        assert all_finite(np.full(9, 1e200))  # the dot product overflows; the elementwise test decides
+    assert all_finite(np.linspace(-3.0, 3.0, 9))
 
 
 def test_realtime_run_keeps_the_schedule(calibration) -> None:  # type: ignore[no-untyped-def]

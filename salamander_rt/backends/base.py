@@ -13,9 +13,7 @@ import logging
 from abc import ABC, abstractmethod
 from types import TracebackType
 
-import numpy as np
-
-from salamander_rt.backends.frames import JointCommand, SensorFrame
+from salamander_rt.backends.frames import JointCommand, SensorFrame, all_finite
 from salamander_rt.config import Calibration
 from salamander_rt.errors import BackendError, LifecycleError
 from salamander_rt.mocap.base import MocapSource
@@ -61,7 +59,7 @@ class Backend(ABC):
     def write(self, command: JointCommand) -> None:
         self._require(State.ACTIVE, call="write")
         goal = command.position_rad
-        if goal.shape != (len(self.joint_names),) or not np.isfinite(goal).all():
+        if goal.shape != (len(self.joint_names),) or not all_finite(goal):
             raise BackendError(
                 f"command must be {len(self.joint_names)} finite angles in joint-table order, got {goal!r}"
             )

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -71,10 +72,15 @@ class GaitParams:
             stance_elevation_rad=gait.stance_elevation_rad,
         )
 
-    def footfall_offsets(self) -> NDArray[np.float64]:
+    @cached_property
+    def footfall_phases(self) -> tuple[float, ...]:
         """Footfall phase of each leg in ``LEGS`` order (LF, RF, LH, RH); LH lands at phase 0."""
         offsets = {"LH": 0.0, "LF": self.phase_offset, "RH": 0.5, "RF": 0.5 + self.phase_offset}
-        return np.array([offsets[leg] % 1.0 for leg in LEGS])
+        return tuple(offsets[leg] % 1.0 for leg in LEGS)
+
+    def footfall_offsets(self) -> NDArray[np.float64]:
+        """:attr:`footfall_phases` as an array."""
+        return np.array(self.footfall_phases)
 
 
 def leg_phases(phase: float, params: GaitParams) -> NDArray[np.float64]:
@@ -87,20 +93,25 @@ def stance_mask(phase: float, params: GaitParams) -> NDArray[np.bool_]:
     return leg_phases(phase, params) < params.duty_factor
 
 
-def leg_targets(phase: float, params: GaitParams) -> NDArray[np.float64]:
-    """The 8 leg joint targets (rad) at gait ``phase``, in :data:`LEG_JOINT_ORDER`."""
-    psi = leg_phases(phase, params)
+def leg_targets(phase: float, params: GaitParams, out: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+    """The 8 leg joint targets (rad) at gait ``phase``, in :data:`LEG_JOINT_ORDER`; written to ``out`` if
+    given (the loop's buffer), else to a new array.
+
+    Plain float arithmetic per leg: on four legs it is faster than numpy, and ``%`` on floats is the same
+    operation as :func:`leg_phases`' ``np.mod``."""
     beta = params.duty_factor
-    out = np.empty(2 * len(LEGS))
-    for i, leg_psi in enumerate(psi):
+    bias, swing, stance = params.protraction_bias_rad, params.protraction_amplitude_rad, params.stance_elevation_rad
+    out = np.empty(2 * len(LEGS)) if out is None else out
+    for i, footfall in enumerate(params.footfall_phases):
+        leg_psi = (phase - footfall) % 1.0
         if leg_psi < beta:
             s = leg_psi / beta
-            protraction = params.protraction_bias_rad + params.protraction_amplitude_rad * (1.0 - 2.0 * s)
-            elevation = params.stance_elevation_rad
+            protraction = bias + swing * (1.0 - 2.0 * s)
+            elevation = stance
         else:
             s = (leg_psi - beta) / (1.0 - beta)
-            protraction = params.protraction_bias_rad - params.protraction_amplitude_rad * math.cos(math.pi * s)
-            elevation = params.stance_elevation_rad + params.elevation_amplitude_rad * math.sin(math.pi * s)
+            protraction = bias - swing * math.cos(math.pi * s)
+            elevation = stance + params.elevation_amplitude_rad * math.sin(math.pi * s)
         out[2 * i] = protraction
         out[2 * i + 1] = elevation
     return out

@@ -11,7 +11,7 @@ import logging
 import numpy as np
 from numpy.typing import NDArray
 
-from salamander_rt.backends.frames import JointCommand, SensorFrame
+from salamander_rt.backends.frames import JointCommand, SensorFrame, all_finite
 from salamander_rt.config import RobotConfig
 from salamander_rt.mocap.base import MocapPose
 
@@ -33,12 +33,12 @@ class Safety:
     ) -> JointCommand:
         """The safe command for ``target_rad``; ``frame`` and ``mocap`` are for the supervisor's checks
         (:mod:`salamander_rt.control.supervisor`), unused here."""
-        finite = np.isfinite(target_rad)
-        if not finite.all():
+        if not all_finite(target_rad):
             self.nonfinite_ticks += 1
-            target_rad = np.where(finite, target_rad, self._last)
-        safe = np.clip(target_rad, self.min_rad, self.max_rad)
-        if not np.array_equal(safe, target_rad):
+            target_rad = np.where(np.isfinite(target_rad), target_rad, self._last)
+        safe = np.maximum(target_rad, self.min_rad)  # a new array: the command is kept by its observers
+        np.minimum(safe, self.max_rad, out=safe)
+        if safe.tolist() != target_rad.tolist():  # as floats, one by one (faster than array_equal on 9)
             self.clipped_ticks += 1
         self._last = safe
         return JointCommand(safe)

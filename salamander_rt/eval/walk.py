@@ -7,12 +7,13 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import NDArray
 
 from salamander_rt.backends.base import Backend
 from salamander_rt.config import Calibration
 from salamander_rt.control.spine import SpineController
 from salamander_rt.eval.metrics import RunMetrics, trajectory_metrics
-from salamander_rt.mocap.base import MocapSource
+from salamander_rt.mocap.base import MocapSource, heading_rad
 from salamander_rt.record.tick import TickRecord
 from salamander_rt.runtime.clock import Clock, MonotonicClock, SimClock
 from salamander_rt.runtime.loop import ControlLoop, RunReport
@@ -21,19 +22,31 @@ log = logging.getLogger(__name__)
 
 
 class TrajectoryObserver:
-    """Collects the torso pose of every walking tick (from the mocap source)."""
+    """Collects the torso pose of every walking tick (from the mocap source).
+
+    Per tick it only keeps the pose's arrays (each pose has its own); positions and headings are
+    computed once, at the end."""
 
     def __init__(self) -> None:
         self.times_s: list[float] = []
-        self.xy_m: list[tuple[float, float]] = []
-        self.yaw_rad: list[float] = []
+        self._positions_m: list[NDArray[np.float64]] = []
+        self._quaternions_wxyz: list[NDArray[np.float64]] = []
 
     def __call__(self, record: TickRecord) -> None:
         if record.run_phase != "walk" or record.mocap is None or not record.mocap.valid:
             return
         self.times_s.append(record.walk_time_s)
-        self.xy_m.append((float(record.mocap.position_m[0]), float(record.mocap.position_m[1])))
-        self.yaw_rad.append(record.mocap.yaw_rad)
+        self._positions_m.append(record.mocap.position_m)
+        self._quaternions_wxyz.append(record.mocap.quaternion_wxyz)
+
+    @property
+    def xy_m(self) -> NDArray[np.float64]:
+        """``(n, 2)`` torso positions on the floor."""
+        return np.array(self._positions_m).reshape(-1, 3)[:, :2]
+
+    @property
+    def yaw_rad(self) -> NDArray[np.float64]:
+        return heading_rad(np.array(self._quaternions_wxyz).reshape(-1, 4))
 
 
 @dataclass(frozen=True)
@@ -102,8 +115,8 @@ def run_walk(
         cycle = max(1, round(1.0 / (loop.gait.frequency_hz * loop.period_s)))
         metrics = trajectory_metrics(
             np.asarray(trajectory.times_s),
-            np.asarray(trajectory.xy_m),
-            np.asarray(trajectory.yaw_rad),
+            trajectory.xy_m,
+            trajectory.yaw_rad,
             (calibration.twin.target_distance_m, 0.0),
             cycle,
         )

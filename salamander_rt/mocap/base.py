@@ -27,8 +27,14 @@ class MocapPose:
     @property
     def yaw_rad(self) -> float:
         """Heading about the vertical axis (rad, + = left turn)."""
-        w, x, y, z = self.quaternion_wxyz
-        return float(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+        return float(heading_rad(self.quaternion_wxyz))
+
+
+def heading_rad(quaternion_wxyz: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Heading about the vertical axis (rad, + = left turn) of one quaternion ``(w, x, y, z)`` or of an
+    ``(n, 4)`` array of them (numpy's ``arctan2``, vectorised or not, gives the same bits)."""
+    w, x, y, z = quaternion_wxyz.T
+    return np.asarray(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
 
 
 class MocapSource(ABC):

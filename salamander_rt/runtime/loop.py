@@ -94,6 +94,13 @@ class ControlLoop:
         self.override = override
         self._override = np.array([names.index(n) for n in override.joint_names]) if override else None
         self._rest = np.array([joint.rest_rad for joint in robot.joints])
+        self._pose = self._rest.copy()
+        """The walking pose; the joints no controller drives are never written and stay at rest."""
+        self._leg_pose = np.empty(len(LEG_JOINT_ORDER))
+        self._target = np.empty(len(names))
+        """The blended target handed to safety (which returns a new array: commands are kept)."""
+        self._weight = np.empty(())
+        """The blend weight as a 0-d array: a Python float in a ufunc call would be converted each tick."""
         self._mocap = mocap if mocap is not None else backend.mocap()
         self._events = events
         self._last_command = JointCommand(self._rest.copy())
@@ -246,7 +253,7 @@ class ControlLoop:
         phase = self.walk_phase(walk_time_s) if hold is None else 0.0
         pose = hold if hold is not None else self._walking_pose(phase, frame, mocap)
         if write:
-            command = self.safety.apply(self._rest + weight * (pose - self._rest), frame, mocap)
+            command = self.safety.apply(self._blend(pose, weight), frame, mocap)
             self.backend.write(command)
             self._last_command = command
         else:
@@ -283,9 +290,19 @@ class ControlLoop:
                 raise
         return self._last_frame
 
+    def _blend(self, pose: NDArray[np.float64], weight: float) -> NDArray[np.float64]:
+        """``rest + weight · (pose − rest)``, in the loop's target buffer."""
+        target = self._target
+        np.subtract(pose, self._rest, out=target)
+        self._weight[()] = weight
+        np.multiply(target, self._weight, out=target)
+        np.add(target, self._rest, out=target)
+        return target
+
     def _walking_pose(self, phase: float, frame: SensorFrame, mocap: MocapPose | None) -> NDArray[np.float64]:
-        pose = self._rest.copy()
-        pose[self._legs] = leg_targets(phase, self.gait)
+        """Gait, spine and override targets at ``phase``, in the loop's pose buffer."""
+        pose = self._pose
+        pose[self._legs] = leg_targets(phase, self.gait, out=self._leg_pose)
         tick = SpineInput(phase, frame, mocap)
         pose[self._spine] = self.spine.target(tick)
         if self.override is not None:
