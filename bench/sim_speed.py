@@ -1,65 +1,282 @@
-"""In-process sim speed: × real time, and the loop's cost relative to raw ``mj_step``.
+"""In-process sim speed: × real time, and what the loop costs over raw ``mj_step`` (issue 8).
 
-Both are measured side by side in one run, alternating, and the median of the rounds is printed, so
-machine noise affects both alike. Run: ``make bench`` or ``.venv/bin/python bench/sim_speed.py``.
+The loop is the lock-step walk (``SimBackend`` + ``ControlLoop`` via ``run_walk``, spine ``off``, spine
+locked). Its baseline is raw ``mujoco.mj_step`` on the same model and substeps *replaying the goals the
+loop sent*, from the same initial state: the same physics work, with nothing per tick but copying the
+goal into ``data.ctrl`` (the replay must end in the loop's final state bit for bit, or the bench
+fails). Loop and replay alternate round by round; medians are reported.
+
+The effects compare this revision with :data:`BASE_REVISION`, the tick before it was rewritten
+without temporaries: each runs in its own subprocess (``bench/sim_speed_worker.py``; the old one from
+a ``git archive`` of that revision in a temporary directory), walks alternate between them, and both
+count the numpy array buffers one tick allocates.
+
+Run: ``python -m bench.sim_speed [--quick]`` from the repository root.
 """
 
 from __future__ import annotations
 
-import argparse
-import statistics
+import io
+import json
+import os
+import subprocess
+import sys
+import tarfile
+import tempfile
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
 
 import mujoco
 import numpy as np
+from numpy.typing import NDArray
 
+from bench.common import Effect, Row, Section, main, median
 from salamander_rt.backends.sim import SimBackend
-from salamander_rt.config import load_calibration
+from salamander_rt.config import Calibration, load_calibration
 from salamander_rt.control.spine import make_spine_controller
 from salamander_rt.eval.walk import run_walk
-from salamander_rt.sim.twin import Twin
+from salamander_rt.record.tick import TickRecord
+
+BASE_REVISION = "9e3b034"
+"""main before the tick was made allocation-free (the commit that added ``bench/common.py``)."""
+
+REPO = Path(__file__).resolve().parent.parent
+WORKER = Path(__file__).with_name("sim_speed_worker.py")
+SPEED_GOAL = 100.0
+"""× real time."""
+RATIO_GOAL = 1.5
+"""Loop wall time over raw ``mj_step`` wall time."""
 
 
-def time_loop(calibration, duration_s: float) -> tuple[float, float]:  # type: ignore[no-untyped-def]
+@dataclass(frozen=True)
+class Plan:
+    walk_s: float
+    """Walking time of each round (the loop adds the settle and stop ramps)."""
+    rounds: int
+    """Loop/replay rounds in this process, and old/new walks in the subprocesses."""
+    allocation_walk_s: float
+
+
+PLANS = {
+    True: Plan(walk_s=6.0, rounds=3, allocation_walk_s=4.0),
+    False: Plan(walk_s=24.0, rounds=9, allocation_walk_s=12.0),
+}
+
+
+@dataclass(frozen=True)
+class Recording:
+    """What the loop did in one untimed walk: the goal of each tick and the state it ended in."""
+
+    goals: list[NDArray[np.float64]]
+    final_qpos: NDArray[np.float64]
+    sim_s: float
+
+
+def new_backend(calibration: Calibration) -> SimBackend:
+    return SimBackend(calibration, spine_locked=True)
+
+
+def record_walk(calibration: Calibration, walk_s: float) -> Recording:
+    backend = new_backend(calibration)
+    goals: list[NDArray[np.float64]] = []
+
+    def keep_goal(record: TickRecord) -> None:  # observers run after the tick's write and step
+        goals.append(backend.twin.data.ctrl.copy())
+
     spine = make_spine_controller("off", calibration.robot)
-    backend = SimBackend(calibration, spine_locked=True)
-    result = run_walk(calibration, backend, spine, duration_s)
-    return result.report.sim_time_s, result.report.wall_time_s
+    result = run_walk(calibration, backend, spine, walk_s, observers=[keep_goal])
+    return Recording(goals, backend.twin.data.qpos.copy(), result.report.sim_time_s)
 
 
-def time_raw(calibration, ticks: int, substeps: int) -> float:  # type: ignore[no-untyped-def]
-    twin = Twin(calibration)
-    twin.reset(np.zeros(len(twin.joint_names)))
-    twin.set_spine_locked(True)
-    start = time.perf_counter()
-    for _ in range(ticks):
-        mujoco.mj_step(twin.model, twin.data, nstep=substeps)
-    return time.perf_counter() - start
+def time_loop(calibration: Calibration, walk_s: float) -> float:
+    """Wall time of one walk (``ControlLoop.run``: torque on to torque off)."""
+    spine = make_spine_controller("off", calibration.robot)
+    return run_walk(calibration, new_backend(calibration), spine, walk_s).report.wall_time_s
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--rounds", type=int, default=5)
-    parser.add_argument("--duration", type=float, default=24.0, help="walking time per round (s)")
-    args = parser.parse_args()
-    calibration = load_calibration()
-    period = calibration.robot.control_period_s
-    substeps = round(period / calibration.twin.timestep_s)
-    speed, ratio = [], []
-    for _ in range(args.rounds):
-        sim_s, loop_wall = time_loop(calibration, args.duration)
-        raw_wall = time_raw(calibration, round(sim_s / period), substeps)
-        speed.append(sim_s / loop_wall)
-        ratio.append(loop_wall / raw_wall)
-    print(f"in-process sim, {args.rounds} rounds of {args.duration:g} s walking, {substeps} substeps/tick:")
-    print(f"  {'figure':<44}{'median':>10}{'min':>10}{'max':>10}  goal")
-    spread = f"{min(speed):>10.1f}{max(speed):>10.1f}"
-    print(f"  {'sim speed (x real time)':<44}{statistics.median(speed):>10.1f}{spread}  >= 50")
-    print(
-        f"  {'loop wall time / raw mj_step wall time':<44}{statistics.median(ratio):>10.2f}"
-        f"{min(ratio):>10.2f}{max(ratio):>10.2f}  (<= 1.5, issue 8)"
+def time_replay(calibration: Calibration, recording: Recording) -> float:
+    """Wall time of raw ``mj_step`` replaying the loop's goals from the loop's initial state."""
+    with new_backend(calibration) as backend:
+        backend.enable_torque()  # the state ControlLoop.run starts its ticks from
+        model, data, substeps = backend.twin.model, backend.twin.data, backend.substeps
+        start = time.perf_counter()
+        for goal in recording.goals:
+            data.ctrl[:] = goal
+            mujoco.mj_step(model, data, nstep=substeps)
+        elapsed = time.perf_counter() - start
+        if not np.array_equal(data.qpos, recording.final_qpos):
+            raise RuntimeError("the raw replay did not retrace the loop's trajectory; the baseline is void")
+    return elapsed
+
+
+@dataclass(frozen=True)
+class LoopVersusRaw:
+    sim_s: float
+    ticks: int
+    loop_s: list[float]
+    raw_s: list[float]
+
+    @property
+    def speed(self) -> float:
+        return self.sim_s / median(self.loop_s)
+
+    @property
+    def raw_speed(self) -> float:
+        return self.sim_s / median(self.raw_s)
+
+    @property
+    def ratio(self) -> float:
+        return median([loop / raw for loop, raw in zip(self.loop_s, self.raw_s, strict=True)])
+
+    def per_tick_us(self, wall_s: list[float]) -> float:
+        return median(wall_s) / self.ticks * 1e6
+
+
+def loop_versus_raw(calibration: Calibration, plan: Plan) -> LoopVersusRaw:
+    recording = record_walk(calibration, plan.walk_s)
+    loop_s, raw_s = [], []
+    for _ in range(plan.rounds):
+        loop_s.append(time_loop(calibration, plan.walk_s))
+        raw_s.append(time_replay(calibration, recording))
+    return LoopVersusRaw(recording.sim_s, len(recording.goals), loop_s, raw_s)
+
+
+def speed_row(measured: LoopVersusRaw) -> Row:
+    speed, raw_speed, ratio = measured.speed, measured.raw_speed, measured.ratio
+    loop_us, raw_us = measured.per_tick_us(measured.loop_s), measured.per_tick_us(measured.raw_s)
+    misses = []
+    if ratio > RATIO_GOAL:
+        misses.append(
+            f"the loop costs {ratio:.2f} × raw, {ratio / RATIO_GOAL - 1:.0%} over the goal: {loop_us - raw_us:.0f} µs "
+            f"of Python per tick (reading and rounding the registers, the quantized write, gait, safety and "
+            f"the tick's records) on {raw_us:.0f} µs of physics"
+        )
+    if speed < SPEED_GOAL:
+        misses.append(
+            f"{speed:.0f} × real time is {1 - speed / SPEED_GOAL:.0%} short of 100 ×: raw mj_step alone runs at "
+            f"{raw_speed:.0f} × on this machine now, and 100 × at this ratio needs {SPEED_GOAL * ratio:.0f} ×"
+        )
+    return Row(
+        figure="in-process sim speed (× real time)",
+        value=f"{speed:.0f} × real time ({loop_us:.0f} µs per 10 ms tick)",
+        baseline=f"raw mj_step, same model and substeps: {raw_speed:.0f} × ({raw_us:.0f} µs per tick)",
+        ratio=f"loop {ratio:.2f} × raw",
+        goal=f">= {SPEED_GOAL:g} × real time; loop <= {RATIO_GOAL:g} × raw",
+        met=not misses,
+        note="; ".join(misses),
     )
 
 
+class Worker:
+    """``bench/sim_speed_worker.py`` in a subprocess, measuring the ``salamander_rt`` found in ``tree``."""
+
+    def __init__(self, tree: Path) -> None:
+        self.process = subprocess.Popen(
+            [sys.executable, str(WORKER)],
+            cwd=tree,
+            env={**os.environ, "PYTHONPATH": str(tree)},
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+
+    def ask(self, command: str) -> dict[str, float]:
+        assert self.process.stdin is not None and self.process.stdout is not None
+        self.process.stdin.write(command + "\n")
+        self.process.stdin.flush()
+        answer = self.process.stdout.readline()
+        if not answer:
+            raise RuntimeError(f"the sim-speed worker exited ({self.process.wait()}) on {command!r}")
+        return json.loads(answer)  # type: ignore[no-any-return]
+
+    def close(self) -> None:
+        assert self.process.stdin is not None
+        self.process.stdin.close()
+        self.process.wait(timeout=30)
+
+
+@contextmanager
+def revision_tree(revision: str) -> Iterator[Path]:
+    """The files of ``revision`` in a temporary directory (``git archive``: no worktree to clean up)."""
+    archive = subprocess.run(["git", "archive", revision], cwd=REPO, capture_output=True, check=True).stdout
+    with tempfile.TemporaryDirectory(prefix="sim-speed-base-") as tmp:
+        with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
+            tar.extractall(tmp, filter="data")
+        yield Path(tmp)
+
+
+@contextmanager
+def old_and_new_workers() -> Iterator[tuple[Worker, Worker]]:
+    with revision_tree(BASE_REVISION) as old_tree:
+        old, new = Worker(old_tree), Worker(REPO)
+        try:
+            yield old, new
+        finally:
+            old.close()
+            new.close()
+
+
+def tick_us(answer: dict[str, float]) -> float:
+    return answer["wall_s"] / answer["ticks"] * 1e6
+
+
+def old_versus_new(plan: Plan, raw_us: float, period_s: float) -> list[Effect]:
+    with old_and_new_workers() as (old, new):
+        walk = f"walk {plan.walk_s:g}"
+        old.ask(walk), new.ask(walk)  # warm-up: imports and first calls
+        old_us: list[float] = []
+        new_us: list[float] = []
+        for _ in range(plan.rounds):
+            for worker, samples in ((old, old_us), (new, new_us)):
+                samples.append(tick_us(worker.ask(walk)))
+        allocations = f"allocations {plan.allocation_walk_s:g}"
+        old_allocations, new_allocations = old.ask(allocations)["per_tick"], new.ask(allocations)["per_tick"]
+    old_tick, new_tick = median(old_us), median(new_us)
+    return [
+        Effect(
+            change=f"allocation-free tick (this revision vs {BASE_REVISION})",
+            figure="lock-step loop, µs per tick (× real time)",
+            off=f"{old_tick:.0f} µs ({period_s * 1e6 / old_tick:.0f} ×)",
+            on=f"{new_tick:.0f} µs ({period_s * 1e6 / new_tick:.0f} ×)",
+            effect=f"{1 - new_tick / old_tick:.0%} less per tick ({old_tick / new_tick:.2f}× as fast)",
+            note=(
+                f"Python over the physics (minus this run's raw replay, {raw_us:.0f} µs): "
+                f"{old_tick - raw_us:.0f} → {new_tick - raw_us:.0f} µs per tick; "
+                f"median of {plan.rounds} alternating walks of {plan.walk_s:g} s in two subprocesses"
+            ),
+        ),
+        Effect(
+            change="no allocation on the hot path",
+            figure="numpy array buffers allocated per tick (loop, sim backend, gait, safety, run_walk's observer)",
+            off=f"{old_allocations:.1f}",
+            on=f"{new_allocations:.1f}",
+            effect=f"{old_allocations - new_allocations:.0f} fewer per tick",
+            note=(
+                "counted by a numpy memory handler; what is left is the frame's block and the gathers from "
+                "MuJoCo's state, the torso pose's two copies and the command: arrays observers keep"
+            ),
+        ),
+    ]
+
+
+def measure(quick: bool) -> Section:
+    plan = PLANS[quick]
+    calibration = load_calibration()
+    section = Section("in-process sim speed")
+    measured = loop_versus_raw(calibration, plan)
+    section.rows.append(speed_row(measured))
+    period_s = calibration.robot.control_period_s
+    section.effects.extend(old_versus_new(plan, measured.per_tick_us(measured.raw_s), period_s))
+    section.notes.append(
+        f"{plan.rounds} alternating rounds of {plan.walk_s:g} s walking ({measured.ticks} ticks of "
+        f"{calibration.robot.control_period_s * 1e3:g} ms, spine off and locked); the raw replay retraced "
+        "the loop's final state bit for bit"
+    )
+    return section
+
+
 if __name__ == "__main__":
-    main()
+    main(measure, "in-process sim speed")

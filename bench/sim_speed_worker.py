@@ -1,0 +1,137 @@
+"""One side of ``bench/sim_speed.py``'s old-versus-new comparison, run in a subprocess.
+
+``PYTHONPATH`` decides which revision of ``salamander_rt`` it measures, so this file imports nothing of
+the bench (an old revision's ``bench`` may differ). It reads commands from stdin, one per line, and
+answers each with one JSON line:
+
+- ``walk SECONDS``: one lock-step walk (the bench's loop: spine ``off``, spine locked) →
+  ``{"ticks", "sim_s", "wall_s"}``;
+- ``allocations SECONDS``: numpy data buffers allocated per tick → ``{"per_tick"}``, from the
+  difference between a walk of ``SECONDS`` and one of a quarter of that, so set-up and shutdown cancel.
+
+Allocations are counted by a numpy memory handler (``PyDataMem_SetHandler``, numpy ≥ 1.22) that
+forwards to libc and counts every ``malloc``/``calloc`` of array data: every new array that owns its
+memory, including the 0-d arrays numpy makes from Python scalars in a ufunc call, but not views. It is
+installed only around the counted walks. Arrays it allocated may outlive it, so the process leaves with
+``os._exit`` rather than tearing the interpreter down.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import os
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+from numpy._core import _multiarray_umath
+
+from salamander_rt.backends.sim import SimBackend
+from salamander_rt.config import Calibration, load_calibration
+from salamander_rt.control.spine import make_spine_controller
+from salamander_rt.eval.walk import WalkResult, run_walk
+
+SET_HANDLER_SLOT = 304
+"""``PyDataMem_SetHandler`` in numpy's C-API table (``numpy/_core/include/numpy/__multiarray_api.h``)."""
+
+_c_void_p, _c_size_t = ctypes.c_void_p, ctypes.c_size_t
+_MALLOC = ctypes.CFUNCTYPE(_c_void_p, _c_void_p, _c_size_t)
+_CALLOC = ctypes.CFUNCTYPE(_c_void_p, _c_void_p, _c_size_t, _c_size_t)
+_REALLOC = ctypes.CFUNCTYPE(_c_void_p, _c_void_p, _c_void_p, _c_size_t)
+_FREE = ctypes.CFUNCTYPE(None, _c_void_p, _c_void_p, _c_size_t)
+
+
+class _Allocator(ctypes.Structure):
+    _fields_ = [("ctx", _c_void_p), ("malloc", _MALLOC), ("calloc", _CALLOC), ("realloc", _REALLOC), ("free", _FREE)]
+
+
+class _Handler(ctypes.Structure):
+    """numpy's ``PyDataMem_Handler`` (version 1)."""
+
+    _fields_ = [("name", ctypes.c_char * 127), ("version", ctypes.c_uint8), ("allocator", _Allocator)]
+
+
+class AllocationCounter:
+    """A numpy memory handler that counts array-data allocations."""
+
+    def __init__(self) -> None:
+        self.count = 0
+        libc = ctypes.CDLL(None)
+        malloc, calloc, realloc, free = libc.malloc, libc.calloc, libc.realloc, libc.free
+        malloc.restype, malloc.argtypes = _c_void_p, [_c_size_t]
+        calloc.restype, calloc.argtypes = _c_void_p, [_c_size_t, _c_size_t]
+        realloc.restype, realloc.argtypes = _c_void_p, [_c_void_p, _c_size_t]
+        free.restype, free.argtypes = None, [_c_void_p]
+
+        def counted_malloc(ctx: int, size: int) -> int:
+            self.count += 1
+            return malloc(size)  # type: ignore[no-any-return]
+
+        def counted_calloc(ctx: int, nelem: int, elsize: int) -> int:
+            self.count += 1
+            return calloc(nelem, elsize)  # type: ignore[no-any-return]
+
+        self._callbacks = (  # kept alive as long as any array may call them
+            _MALLOC(counted_malloc),
+            _CALLOC(counted_calloc),
+            _REALLOC(lambda ctx, ptr, size: realloc(ptr, size)),
+            _FREE(lambda ctx, ptr, size: free(ptr)),
+        )
+        self._handler = _Handler(b"bench-counting", 1, _Allocator(None, *self._callbacks))
+        self._name = ctypes.create_string_buffer(b"mem_handler")  # the capsule keeps this pointer
+        new_capsule = ctypes.pythonapi.PyCapsule_New
+        new_capsule.restype, new_capsule.argtypes = ctypes.py_object, [_c_void_p, ctypes.c_char_p, _c_void_p]
+        self._capsule = new_capsule(ctypes.addressof(self._handler), ctypes.cast(self._name, ctypes.c_char_p), None)
+        get_pointer = ctypes.pythonapi.PyCapsule_GetPointer
+        get_pointer.restype, get_pointer.argtypes = _c_void_p, [ctypes.py_object, ctypes.c_char_p]
+        api = ctypes.cast(get_pointer(_multiarray_umath._ARRAY_API, None), ctypes.POINTER(_c_void_p))
+        self._set_handler = ctypes.PYFUNCTYPE(ctypes.py_object, ctypes.py_object)(api[SET_HANDLER_SLOT])
+
+    @contextmanager
+    def counting(self) -> Iterator[None]:
+        """Count the array allocations of this thread's code inside the block."""
+        previous = self._set_handler(self._capsule)
+        try:
+            yield
+        finally:
+            self._set_handler(previous)
+
+
+def walk(calibration: Calibration, seconds: float) -> WalkResult:
+    spine = make_spine_controller("off", calibration.robot)
+    return run_walk(calibration, SimBackend(calibration, spine_locked=True), spine, seconds)
+
+
+def allocations_per_tick(calibration: Calibration, counter: AllocationCounter, seconds: float) -> float:
+    counts = []
+    for duration in (seconds / 4, seconds):
+        backend = SimBackend(calibration, spine_locked=True)  # compiling the model is not part of a tick
+        spine = make_spine_controller("off", calibration.robot)
+        counter.count = 0
+        with counter.counting():
+            ticks = run_walk(calibration, backend, spine, duration).report.ticks
+        counts.append((ticks, counter.count))
+    (short_ticks, short_count), (long_ticks, long_count) = counts
+    return (long_count - short_count) / (long_ticks - short_ticks)
+
+
+def serve() -> None:
+    calibration = load_calibration()
+    counter = AllocationCounter()
+    for line in sys.stdin:
+        command, seconds = line.split()
+        if command == "walk":
+            report = walk(calibration, float(seconds)).report
+            answer = {"ticks": report.ticks, "sim_s": report.sim_time_s, "wall_s": report.wall_time_s}
+        elif command == "allocations":
+            answer = {"per_tick": allocations_per_tick(calibration, counter, float(seconds))}
+        else:
+            raise SystemExit(f"unknown command {command!r}")
+        print(json.dumps(answer), flush=True)
+
+
+if __name__ == "__main__":
+    serve()
+    sys.stdout.flush()
+    os._exit(0)
