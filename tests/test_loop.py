@@ -136,8 +136,7 @@ def test_all_finite_agrees_with_isfinite() -> None:
             values = np.zeros(9)
             values[i] = bad
             assert not all_finite(values)
-    with np.errstate(over="ignore"):
-        assert all_finite(np.full(9, 1e200))  # the dot product overflows; the elementwise test decides
+    assert all_finite(np.full(9, 1e308))  # the sum overflows; the elementwise test decides
     assert all_finite(np.linspace(-3.0, 3.0, 9))
 
 

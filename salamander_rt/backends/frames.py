@@ -24,7 +24,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from salamander_rt.frozen import direct_init
 
+
+@direct_init
 @dataclass(frozen=True)
 class SensorFrame:
     """One read of every servo; ``stamp_s`` is the clock time at which the read completed."""
@@ -39,6 +42,7 @@ class SensorFrame:
     temperature_c: NDArray[np.float64] | None = None
 
 
+@direct_init
 @dataclass(frozen=True)
 class JointCommand:
     """Goal positions (rad) for every joint, after safety; the backend sends them as one batch per bus."""
@@ -49,7 +53,7 @@ class JointCommand:
 def all_finite(values: NDArray[np.float64]) -> bool:
     """True when no element is NaN or infinite (the per-tick command checks).
 
-    A dot product of the vector with itself is finite exactly when every element is, unless it overflows
-    (elements beyond 1e154, which numpy warns of); only then is the elementwise test needed. On 9 angles
-    this costs a third of ``np.isfinite(values).all()``."""
-    return math.isfinite(np.dot(values, values)) or bool(np.isfinite(values).all())
+    The sum of the elements as Python floats is finite exactly when every element is, unless it
+    overflows (elements near 1e308); only then is the elementwise test needed. On 9 angles this costs a
+    third of ``np.isfinite(values).all()`` and allocates no array."""
+    return math.isfinite(sum(values.tolist())) or bool(np.isfinite(values).all())

@@ -19,9 +19,11 @@ from numpy.typing import NDArray
 from salamander_rt.backends.frames import SensorFrame
 from salamander_rt.config import RobotConfig
 from salamander_rt.errors import ConfigError
+from salamander_rt.frozen import direct_init
 from salamander_rt.mocap.base import MocapPose
 
 
+@direct_init
 @dataclass(frozen=True)
 class SpineInput:
     """What a spine controller may look at in one tick."""

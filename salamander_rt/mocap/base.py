@@ -12,7 +12,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from salamander_rt.frozen import direct_init
 
+
+@direct_init
 @dataclass(frozen=True)
 class MocapPose:
     """One rigid-body pose; ``valid`` is false when the body was not tracked in that frame."""

@@ -5,9 +5,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from salamander_rt.backends.frames import JointCommand, SensorFrame
+from salamander_rt.frozen import direct_init
 from salamander_rt.mocap.base import MocapPose
 
 
+@direct_init
 @dataclass(frozen=True)
 class TickRecord:
     """One tick: loop clock time at wake-up, run phase (settle/walk/stop), gait phase, what was read and
