@@ -61,9 +61,11 @@ class Plan:
 
 
 PLANS = {
-    True: Plan(walk_s=6.0, rounds=3, allocation_walk_s=4.0),
-    False: Plan(walk_s=24.0, rounds=9, allocation_walk_s=12.0),
+    True: Plan(walk_s=6.0, rounds=4, allocation_walk_s=4.0),
+    False: Plan(walk_s=12.0, rounds=15, allocation_walk_s=12.0),
 }
+"""Short rounds, many of them: a loop round and its replay run seconds apart, so load from other
+processes on the machine tends to hit both."""
 
 
 @dataclass(frozen=True)
@@ -150,7 +152,7 @@ def speed_row(measured: LoopVersusRaw) -> Row:
     misses = []
     if ratio > RATIO_GOAL:
         misses.append(
-            f"the loop costs {ratio:.2f} × raw, {ratio / RATIO_GOAL - 1:.0%} over the goal: {loop_us - raw_us:.0f} µs "
+            f"the loop costs {ratio:.2f} × raw, {ratio / RATIO_GOAL - 1:.1%} over the goal: {loop_us - raw_us:.0f} µs "
             f"of Python per tick (reading and rounding the registers, the quantized write, gait, safety and "
             f"the tick's records) on {raw_us:.0f} µs of physics"
         )
@@ -255,8 +257,9 @@ def old_versus_new(plan: Plan, raw_us: float, period_s: float) -> list[Effect]:
             on=f"{new_allocations:.1f}",
             effect=f"{old_allocations - new_allocations:.0f} fewer per tick",
             note=(
-                "counted by a numpy memory handler; what is left is the frame's block and the gathers from "
-                "MuJoCo's state, the torso pose's two copies and the command: arrays observers keep"
+                "counted by a numpy memory handler; what is left is what observers keep (the frame's block, "
+                "the torso pose's two copies, the command) and two gathers from MuJoCo's state (an indexed "
+                "copy is faster than np.take into a buffer)"
             ),
         ),
     ]

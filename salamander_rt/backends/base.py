@@ -53,11 +53,13 @@ class Backend(ABC):
         self.state = State.ACTIVE
 
     def read(self) -> SensorFrame:
-        self._require(State.CONFIGURED, State.ACTIVE, State.INACTIVE, call="read")
+        if self.state is not State.ACTIVE:  # the state of every tick: checked first, cheaply
+            self._require(State.CONFIGURED, State.ACTIVE, State.INACTIVE, call="read")
         return self._read()
 
     def write(self, command: JointCommand) -> None:
-        self._require(State.ACTIVE, call="write")
+        if self.state is not State.ACTIVE:
+            self._require(State.ACTIVE, call="write")
         goal = command.position_rad
         if goal.shape != (len(self.joint_names),) or not all_finite(goal):
             raise BackendError(
