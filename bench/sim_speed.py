@@ -23,22 +23,14 @@ import subprocess
 import sys
 import tarfile
 import tempfile
-import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
-import mujoco
-import numpy as np
-from numpy.typing import NDArray
-
 from bench.common import Effect, Row, Section, main, median
-from salamander_rt.backends.sim import SimBackend
+from bench.sim_speed_worker import record_walk, time_loop, time_replay
 from salamander_rt.config import Calibration, load_calibration
-from salamander_rt.control.spine import make_spine_controller
-from salamander_rt.eval.walk import run_walk
-from salamander_rt.record.tick import TickRecord
 
 BASE_REVISION = "9e3b034"
 """main before the tick was made allocation-free (the commit that added ``bench/common.py``)."""
@@ -61,57 +53,11 @@ class Plan:
 
 
 PLANS = {
-    True: Plan(walk_s=6.0, rounds=4, allocation_walk_s=4.0),
-    False: Plan(walk_s=12.0, rounds=15, allocation_walk_s=12.0),
+    True: Plan(walk_s=6.0, rounds=5, allocation_walk_s=4.0),
+    False: Plan(walk_s=12.0, rounds=25, allocation_walk_s=12.0),
 }
 """Short rounds, many of them: a loop round and its replay run seconds apart, so load from other
 processes on the machine tends to hit both."""
-
-
-@dataclass(frozen=True)
-class Recording:
-    """What the loop did in one untimed walk: the goal of each tick and the state it ended in."""
-
-    goals: list[NDArray[np.float64]]
-    final_qpos: NDArray[np.float64]
-    sim_s: float
-
-
-def new_backend(calibration: Calibration) -> SimBackend:
-    return SimBackend(calibration, spine_locked=True)
-
-
-def record_walk(calibration: Calibration, walk_s: float) -> Recording:
-    backend = new_backend(calibration)
-    goals: list[NDArray[np.float64]] = []
-
-    def keep_goal(record: TickRecord) -> None:  # observers run after the tick's write and step
-        goals.append(backend.twin.data.ctrl.copy())
-
-    spine = make_spine_controller("off", calibration.robot)
-    result = run_walk(calibration, backend, spine, walk_s, observers=[keep_goal])
-    return Recording(goals, backend.twin.data.qpos.copy(), result.report.sim_time_s)
-
-
-def time_loop(calibration: Calibration, walk_s: float) -> float:
-    """Wall time of one walk (``ControlLoop.run``: torque on to torque off)."""
-    spine = make_spine_controller("off", calibration.robot)
-    return run_walk(calibration, new_backend(calibration), spine, walk_s).report.wall_time_s
-
-
-def time_replay(calibration: Calibration, recording: Recording) -> float:
-    """Wall time of raw ``mj_step`` replaying the loop's goals from the loop's initial state."""
-    with new_backend(calibration) as backend:
-        backend.enable_torque()  # the state ControlLoop.run starts its ticks from
-        model, data, substeps = backend.twin.model, backend.twin.data, backend.substeps
-        start = time.perf_counter()
-        for goal in recording.goals:
-            data.ctrl[:] = goal
-            mujoco.mj_step(model, data, nstep=substeps)
-        elapsed = time.perf_counter() - start
-        if not np.array_equal(data.qpos, recording.final_qpos):
-            raise RuntimeError("the raw replay did not retrace the loop's trajectory; the baseline is void")
-    return elapsed
 
 
 @dataclass(frozen=True)
@@ -221,22 +167,20 @@ def old_and_new_workers() -> Iterator[tuple[Worker, Worker]]:
             new.close()
 
 
-def tick_us(answer: dict[str, float]) -> float:
-    return answer["wall_s"] / answer["ticks"] * 1e6
-
-
-def old_versus_new(plan: Plan, raw_us: float, period_s: float) -> list[Effect]:
+def old_versus_new(plan: Plan, period_s: float) -> list[Effect]:
     with old_and_new_workers() as (old, new):
         walk = f"walk {plan.walk_s:g}"
-        old.ask(walk), new.ask(walk)  # warm-up: imports and first calls
-        old_us: list[float] = []
-        new_us: list[float] = []
+        old.ask(walk), new.ask(walk)  # warm-up: imports, the recording of the goals, first calls
+        answers: dict[str, list[dict[str, float]]] = {"old": [], "new": []}
         for _ in range(plan.rounds):
-            for worker, samples in ((old, old_us), (new, new_us)):
-                samples.append(tick_us(worker.ask(walk)))
+            answers["old"].append(old.ask(walk))
+            answers["new"].append(new.ask(walk))
         allocations = f"allocations {plan.allocation_walk_s:g}"
         old_allocations, new_allocations = old.ask(allocations)["per_tick"], new.ask(allocations)["per_tick"]
-    old_tick, new_tick = median(old_us), median(new_us)
+    old_tick, new_tick = (median([a["loop_s"] / a["ticks"] * 1e6 for a in answers[k]]) for k in ("old", "new"))
+    old_python, new_python = (
+        median([(a["loop_s"] - a["raw_s"]) / a["ticks"] * 1e6 for a in answers[k]]) for k in ("old", "new")
+    )
     return [
         Effect(
             change=f"allocation-free tick (this revision vs {BASE_REVISION})",
@@ -245,9 +189,9 @@ def old_versus_new(plan: Plan, raw_us: float, period_s: float) -> list[Effect]:
             on=f"{new_tick:.0f} µs ({period_s * 1e6 / new_tick:.0f} ×)",
             effect=f"{1 - new_tick / old_tick:.0%} less per tick ({old_tick / new_tick:.2f}× as fast)",
             note=(
-                f"Python over the physics (minus this run's raw replay, {raw_us:.0f} µs): "
-                f"{old_tick - raw_us:.0f} → {new_tick - raw_us:.0f} µs per tick; "
-                f"median of {plan.rounds} alternating walks of {plan.walk_s:g} s in two subprocesses"
+                f"Python over the physics (each walk minus its raw replay, same process): {old_python:.0f} → "
+                f"{new_python:.0f} µs per tick ({1 - new_python / old_python:.0%} less); median of {plan.rounds} "
+                f"alternating walks of {plan.walk_s:g} s in two subprocesses"
             ),
         ),
         Effect(
@@ -271,8 +215,7 @@ def measure(quick: bool) -> Section:
     section = Section("in-process sim speed")
     measured = loop_versus_raw(calibration, plan)
     section.rows.append(speed_row(measured))
-    period_s = calibration.robot.control_period_s
-    section.effects.extend(old_versus_new(plan, measured.per_tick_us(measured.raw_s), period_s))
+    section.effects.extend(old_versus_new(plan, calibration.robot.control_period_s))
     section.notes.append(
         f"{plan.rounds} alternating rounds of {plan.walk_s:g} s walking ({measured.ticks} ticks of "
         f"{calibration.robot.control_period_s * 1e3:g} ms, spine off and locked); the raw replay retraced "

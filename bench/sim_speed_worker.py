@@ -4,8 +4,8 @@
 the bench (an old revision's ``bench`` may differ). It reads commands from stdin, one per line, and
 answers each with one JSON line:
 
-- ``walk SECONDS``: one lock-step walk (the bench's loop: spine ``off``, spine locked) →
-  ``{"ticks", "sim_s", "wall_s"}``;
+- ``walk SECONDS``: one lock-step walk (the bench's loop: spine ``off``, spine locked), then raw
+  ``mj_step`` replaying that walk's goals (recorded once, untimed) → ``{"ticks", "loop_s", "raw_s"}``;
 - ``allocations SECONDS``: numpy data buffers allocated per tick → ``{"per_tick"}``, from the
   difference between a walk of ``SECONDS`` and one of a quarter of that, so set-up and shutdown cancel.
 
@@ -22,15 +22,20 @@ import ctypes
 import json
 import os
 import sys
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 
+import mujoco
+import numpy as np
 from numpy._core import _multiarray_umath
+from numpy.typing import NDArray
 
 from salamander_rt.backends.sim import SimBackend
 from salamander_rt.config import Calibration, load_calibration
 from salamander_rt.control.spine import make_spine_controller
-from salamander_rt.eval.walk import WalkResult, run_walk
+from salamander_rt.eval.walk import run_walk
 
 SET_HANDLER_SLOT = 304
 """``PyDataMem_SetHandler`` in numpy's C-API table (``numpy/_core/include/numpy/__multiarray_api.h``)."""
@@ -98,15 +103,57 @@ class AllocationCounter:
             self._set_handler(previous)
 
 
-def walk(calibration: Calibration, seconds: float) -> WalkResult:
+@dataclass(frozen=True)
+class Recording:
+    """What the loop did in one untimed walk: the goal of each tick and the state it ended in."""
+
+    goals: list[NDArray[np.float64]]
+    final_qpos: NDArray[np.float64]
+    sim_s: float
+
+
+def new_backend(calibration: Calibration) -> SimBackend:
+    return SimBackend(calibration, spine_locked=True)
+
+
+def record_walk(calibration: Calibration, walk_s: float) -> Recording:
+    backend = new_backend(calibration)
+    goals: list[NDArray[np.float64]] = []
+
+    def keep_goal(record: object) -> None:  # observers run after the tick's write and step
+        goals.append(backend.twin.data.ctrl.copy())
+
     spine = make_spine_controller("off", calibration.robot)
-    return run_walk(calibration, SimBackend(calibration, spine_locked=True), spine, seconds)
+    result = run_walk(calibration, backend, spine, walk_s, observers=[keep_goal])
+    return Recording(goals, backend.twin.data.qpos.copy(), result.report.sim_time_s)
+
+
+def time_loop(calibration: Calibration, walk_s: float) -> float:
+    """Wall time of one walk (``ControlLoop.run``: torque on to torque off)."""
+    spine = make_spine_controller("off", calibration.robot)
+    return run_walk(calibration, new_backend(calibration), spine, walk_s).report.wall_time_s
+
+
+def time_replay(calibration: Calibration, recording: Recording) -> float:
+    """Wall time of raw ``mj_step`` replaying the loop's goals from the loop's initial state; raises if it
+    does not end where the loop did (then it was not the same physics)."""
+    with new_backend(calibration) as backend:
+        backend.enable_torque()  # the state ControlLoop.run starts its ticks from
+        model, data, substeps = backend.twin.model, backend.twin.data, backend.substeps
+        start = time.perf_counter()
+        for goal in recording.goals:
+            data.ctrl[:] = goal
+            mujoco.mj_step(model, data, nstep=substeps)
+        elapsed = time.perf_counter() - start
+        if not np.array_equal(data.qpos, recording.final_qpos):
+            raise RuntimeError("the raw replay did not retrace the loop's trajectory; the baseline is void")
+    return elapsed
 
 
 def allocations_per_tick(calibration: Calibration, counter: AllocationCounter, seconds: float) -> float:
     counts = []
     for duration in (seconds / 4, seconds):
-        backend = SimBackend(calibration, spine_locked=True)  # compiling the model is not part of a tick
+        backend = new_backend(calibration)  # compiling the model is not part of a tick
         spine = make_spine_controller("off", calibration.robot)
         counter.count = 0
         with counter.counting():
@@ -119,13 +166,18 @@ def allocations_per_tick(calibration: Calibration, counter: AllocationCounter, s
 def serve() -> None:
     calibration = load_calibration()
     counter = AllocationCounter()
+    recordings: dict[float, Recording] = {}
     for line in sys.stdin:
-        command, seconds = line.split()
+        command, argument = line.split()
+        seconds = float(argument)
         if command == "walk":
-            report = walk(calibration, float(seconds)).report
-            answer = {"ticks": report.ticks, "sim_s": report.sim_time_s, "wall_s": report.wall_time_s}
+            if seconds not in recordings:
+                recordings[seconds] = record_walk(calibration, seconds)
+            recording = recordings[seconds]
+            loop_s = time_loop(calibration, seconds)
+            answer = {"ticks": len(recording.goals), "loop_s": loop_s, "raw_s": time_replay(calibration, recording)}
         elif command == "allocations":
-            answer = {"per_tick": allocations_per_tick(calibration, counter, float(seconds))}
+            answer = {"per_tick": allocations_per_tick(calibration, counter, seconds)}
         else:
             raise SystemExit(f"unknown command {command!r}")
         print(json.dumps(answer), flush=True)
