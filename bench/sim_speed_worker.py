@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
-from numpy._core import _multiarray_umath
+from numpy._core import _multiarray_umath  # type: ignore[attr-defined]
 from numpy.typing import NDArray
 
 from salamander_rt.backends.sim import SimBackend
@@ -137,7 +137,8 @@ def time_loop(calibration: Calibration, walk_s: float) -> float:
 def time_replay(calibration: Calibration, recording: Recording) -> float:
     """Wall time of raw ``mj_step`` replaying the loop's goals from the loop's initial state; raises if it
     does not end where the loop did (then it was not the same physics)."""
-    with new_backend(calibration) as backend:
+    backend = new_backend(calibration)
+    with backend:
         backend.enable_torque()  # the state ControlLoop.run starts its ticks from
         model, data, substeps = backend.twin.model, backend.twin.data, backend.substeps
         start = time.perf_counter()
