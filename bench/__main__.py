@@ -37,6 +37,8 @@ MODULES = (
     "loop_effects",
     "hil_lateness",
 )
+NOTES = Path(__file__).with_name("notes.md")
+"""Hand-written: what each change bought and why a row misses; appended to every results file."""
 BESIDE = {"hil_lateness": "daemon_memory"}
 """Modules measured while another runs: the value runs beside the key."""
 
@@ -131,7 +133,10 @@ def report(sections: list[Section], quick: bool, total_s: float) -> str:
     head = [title, "", f"Total {total_s / 60:.1f} min. Regenerate with `{command}`.", ""]
     head += [f"- **{key}**: {value}" for key, value in machine()]
     timings = ", ".join(f"{s.name} {s.seconds:.0f} s" for s in sections)
-    return "\n".join([*head, "", *tables(sections), "", f"Time per benchmark: {timings}.", ""])
+    body = [*head, "", *tables(sections), "", f"Time per benchmark: {timings}.", ""]
+    if NOTES.exists():
+        body += ["", NOTES.read_text(encoding="utf-8").strip(), ""]
+    return "\n".join(body)
 
 
 def main() -> int:

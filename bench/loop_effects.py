@@ -29,7 +29,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-from bench.canned import Recording, ScaledClock, record_walk, walk
+from bench.canned import Recording, ScaledClock, recommended_realtime, record_walk, walk
 from bench.common import Effect, Section, main, median
 from salamander_rt.config import Calibration, load_calibration
 from salamander_rt.control.spine import make_spine_controller
@@ -62,12 +62,15 @@ class Bench:
     ticks: int
     rounds: int
 
-    def run(self, clock: Clock, observer: Callable[[TickRecord], None] | None = None) -> tuple[TimingSummary, float]:
-        """Timing of ``ticks`` walking ticks, and the process CPU time per tick (µs)."""
+    def run(
+        self, clock: Clock, observer: Callable[[TickRecord], None] | None = None, ticks: int | None = None
+    ) -> tuple[TimingSummary, float]:
+        """Timing of ``ticks`` (default ``self.ticks``) walking ticks, and the process CPU time per tick (µs)."""
+        ticks = ticks or self.ticks
         spine = make_spine_controller("policy", self.calibration.robot)
         cpu = time.process_time()
-        loop = walk(self.calibration, self.recording, spine, clock, self.ticks, observer=observer)
-        return loop.timing(), (time.process_time() - cpu) / self.ticks * 1e6
+        loop = walk(self.calibration, self.recording, spine, clock, ticks, observer=observer)
+        return loop.timing(), (time.process_time() - cpu) / ticks * 1e6
 
 
 def alternate(rounds: int, off: Callable[[], float], on: Callable[[], float]) -> tuple[float, float]:
@@ -134,7 +137,7 @@ def final_spin(bench: Bench) -> list[Effect]:
             "wake-up lateness p50 / p99",
             f"{off['p50']:.0f} / {off['p99']:.0f} µs",
             f"{on['p50']:.0f} / {on['p99']:.0f} µs",
-            f"p50 −{off['p50'] - on['p50']:.0f} µs, p99 −{off['p99'] - on['p99']:.0f} µs; CPU per tick "
+            f"p50 {on['p50'] - off['p50']:+.0f} µs, p99 {on['p99'] - off['p99']:+.0f} µs; CPU per tick "
             f"{off['cpu']:.0f} → {on['cpu']:.0f} µs",
         )
     ]
@@ -207,6 +210,11 @@ def inline_writer(recorder: Recorder) -> Callable[[TickRecord], None]:
     return write
 
 
+WRITER_STRESS = 20.0
+"""The recorder comparison runs the loop this much faster than real time: the writer then has 20 × a
+run's messages per second to encode beside it, which is where thread and process differ."""
+
+
 def recorder_placement(bench: Bench) -> list[Effect]:
     modes = ("none", "inline", "thread", "process")
     figures: dict[str, list[tuple[float, float]]] = {mode: [] for mode in modes}
@@ -222,7 +230,8 @@ def recorder_placement(bench: Bench) -> list[Effect]:
                 elif mode == "inline":
                     assert isinstance(recorder, Recorder)
                     observer = inline_writer(recorder)
-                timing, _ = bench.run(ScaledClock(5.0), observer)
+                with recommended_realtime():
+                    timing, _ = bench.run(ScaledClock(WRITER_STRESS), observer, ticks=bench.ticks * 10)
                 recorder.close()
                 figures[mode].append((timing.compute_p50_us, timing.compute_p99_us))
     p50 = {mode: median([f[0] for f in values]) for mode, values in figures.items()}
@@ -238,7 +247,7 @@ def recorder_placement(bench: Bench) -> list[Effect]:
     return [
         Effect(
             "MCAP encoding on a writer thread (vs on the control thread)",
-            "compute per tick p50 / p99 (loop at 5 × speed)",
+            f"compute per tick p50 / p99 (loop at {WRITER_STRESS:g} × speed, SCHED_FIFO, wake-up latency 0)",
             cells("inline"),
             cells("thread"),
             bought("inline", "thread"),
@@ -246,7 +255,7 @@ def recorder_placement(bench: Bench) -> list[Effect]:
         ),
         Effect(
             "MCAP writer in its own process (vs a writer thread): real-time runs and the daemon",
-            "compute per tick p50 / p99 (loop at 5 × speed)",
+            f"compute per tick p50 / p99 (loop at {WRITER_STRESS:g} × speed, SCHED_FIFO, wake-up latency 0)",
             cells("thread"),
             cells("process"),
             bought("thread", "process"),
@@ -328,9 +337,7 @@ def sched_fifo(bench: Bench) -> list[Effect]:
     def compute(mode: str) -> float:
         return median([t.compute_p99_us for t in runs[mode]])
 
-    ratio = median([t.lateness_p99_us for t in runs["normal"]]) / max(
-        median([t.lateness_p99_us for t in runs["fifo"]]), 1e-6
-    )
+    p99 = {mode: median([t.lateness_p99_us for t in runs[mode]]) for mode in runs}
     busy = f"{os.cpu_count()} busy processes beside the loop"
     return [
         Effect(
@@ -338,7 +345,7 @@ def sched_fifo(bench: Bench) -> list[Effect]:
             f"wake-up lateness p99 / max, {busy}",
             late("normal"),
             late("fifo"),
-            f"p99 {ratio:.0f} × lower",
+            f"p99 {p99['fifo'] - p99['normal']:+.0f} µs",
         ),
         Effect(
             f"CPU affinity {last_cpu[0]} on top of SCHED_FIFO (daemon.cpu_affinity)",

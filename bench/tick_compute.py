@@ -4,7 +4,8 @@ The real loop with the ONNX spine policy and the MCAP recorder (its writer proce
 every tick, as in a real-time run) on the canned backend (:mod:`bench.canned`: recorded frames, so
 the bus and the twin are not in the figure). The clock runs 20 × fast, so 100 000 ticks of the
 100 Hz loop take under 2 minutes while the writer still has every tick to encode (it keeps up; drops
-would be reported). Compute is the loop's own figure: from wake-up to the end of the tick.
+would be reported). Compute is the loop's own figure: from wake-up to the end of the tick. The loop
+runs with the real-time settings recommended for the robot (SCHED_FIFO 20, CPU wake-up latency 0).
 Run: ``python -m bench.tick_compute [--quick]``.
 """
 
@@ -14,7 +15,7 @@ import gc
 import tempfile
 from pathlib import Path
 
-from bench.canned import ScaledClock, record_walk, walk
+from bench.canned import ScaledClock, recommended_realtime, record_walk, walk
 from bench.common import Row, Section, main
 from salamander_rt.config import load_calibration
 from salamander_rt.control.policy import DEFAULT_POLICY
@@ -31,7 +32,7 @@ def measure(quick: bool) -> Section:
     recording = record_walk(calibration)
     spine = make_spine_controller("policy", calibration.robot, policy=DEFAULT_POLICY)
     clock = ScaledClock(SPEED_UP)
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, recommended_realtime() as settings:
         path = Path(tmp) / "compute.mcap"
         recorder = open_recorder(path, calibration, "canned", "policy", clock.now(), {}, process=True)
         gc.collect()
@@ -44,7 +45,7 @@ def measure(quick: bool) -> Section:
     row = Row(
         "per-tick compute: gait + observation + policy + safety + log hand-off",
         f"p50 {p50:.0f} µs, p99 {p99:.0f} µs, p99.9 {timing.compute_p999_us:.0f} µs",
-        f"— ({ticks} ticks; max {timing.compute_max_us:.0f} µs)",
+        f"— ({ticks} ticks at {SPEED_UP:g} × speed; {settings}; max {timing.compute_max_us:.0f} µs)",
         f"p50 {p50 / GOAL_P50_US:.2f} × goal, p99 {p99 / GOAL_P99_US:.2f} × goal",
         f"p50 ≤ {GOAL_P50_US:.0f} µs, p99 ≤ {GOAL_P99_US:.0f} µs",
         p50 <= GOAL_P50_US and p99 <= GOAL_P99_US,
