@@ -26,6 +26,8 @@ from salamander_rt.sim.emulator.servo import EmulatedServo
 from salamander_rt.sim.emulator.wire import MixedParser
 
 USB_PACKET_PAYLOAD = 62
+LATE_DELIVERY_S = 0.0001
+"""A delivery this much past its time is counted late (``BusStats.late_deliveries``)."""
 BROADCAST = 0xFE
 READ_INSTRUCTIONS: dict[int, set[int]] = {1: {p1.Instruction.READ}, 2: {p2.Instruction.READ, p2.Instruction.SYNC_READ}}
 
@@ -40,6 +42,12 @@ class BusStats:
     corrupted: int = 0
     unsupported: int = 0
     instructions: dict[str, int] = field(default_factory=dict)
+    deliveries: int = 0
+    """USB packets handed to the host (the writes to the pty)."""
+    late_deliveries: int = 0
+    """Of those, how many went out more than ``LATE_DELIVERY_S`` after the wire model's time."""
+    max_delivery_lateness_us: float = 0.0
+    """The latest a USB packet went out after its time (the emulator's own scheduling delay)."""
 
 
 class EmulatedBus:
@@ -87,10 +95,20 @@ class EmulatedBus:
         self._line_free_at = start
 
     def pop_due(self, now: float) -> bytes:
-        """Everything the adapter has delivered by ``now``, in order."""
-        due = [chunk for at, chunk in self._outbox if at <= now]
+        """Everything the adapter has delivered by ``now``, in order (each packet's lateness counted)."""
+        due = [(at, chunk) for at, chunk in self._outbox if at <= now]
+        if not due:
+            return b""
         self._outbox = [(at, chunk) for at, chunk in self._outbox if at > now]
-        return b"".join(due)
+        for at, _ in due:
+            self._count_delivery(now - at)
+        return b"".join(chunk for _, chunk in due)
+
+    def _count_delivery(self, late_s: float) -> None:
+        stats = self.stats
+        stats.deliveries += 1
+        stats.late_deliveries += late_s > LATE_DELIVERY_S
+        stats.max_delivery_lateness_us = max(stats.max_delivery_lateness_us, late_s * 1e6)
 
     def next_due_s(self) -> float | None:
         return min((at for at, _ in self._outbox), default=None)

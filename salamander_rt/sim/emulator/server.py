@@ -4,6 +4,9 @@ One pty per bus. The slave end is put in raw mode and a symlink ``PATH → /dev/
 only once the emulator is ready to answer, so ``PATH`` is a port name the SDK can open. A single
 thread multiplexes the ptys with ``select``, steps the twin to the wall clock, fires timed faults and
 writes scheduled replies; at exit it removes the links and writes the journal (JSON) if asked.
+Replies go out at their wire-model times: the loop sleeps to ``SPIN_S`` before the next one is due
+and polls the rest of the way (a sleep alone woke ≈ 60 µs late at the median), writes what is due
+before stepping physics, and does not step physics inside that window.
 """
 
 from __future__ import annotations
@@ -77,6 +80,11 @@ def mounted_off(calibration: Calibration, offsets_ticks: dict[str, int]) -> Cali
 
 IDLE_WAKE_S = 0.001
 """Longest sleep between wake-ups (physics is stepped at least this often)."""
+
+SPIN_S = 0.0002
+"""The last stretch before a reply is due is spun (the ptys polled without sleeping), not slept: a
+sleep wakes late by the kernel's timer slack and scheduling delay, and a late reply is wire time the
+real bus would not have. Physics is not stepped inside this window either."""
 
 
 @dataclass
@@ -252,8 +260,11 @@ class Emulator:
             deadlines.append(self.mocap.next_due_s())
         if self._events and self.armed_at_s is not None:
             deadlines.append(self.armed_at_s + self._events[0].at_s)
-        soonest = min(deadlines, default=now + IDLE_WAKE_S)
-        return max(0.0, min(soonest - now, IDLE_WAKE_S))
+        left = min(deadlines, default=now + IDLE_WAKE_S) - now
+        return 0.0 if left <= SPIN_S else min(left - SPIN_S, IDLE_WAKE_S)
+
+    def _reply_due_within(self, window_s: float, now: float) -> bool:
+        return any((due := p.bus.next_due_s()) is not None and due - now <= window_s for p in self.ports)
 
     def _wake(self, timeout_s: float) -> None:
         before = time.monotonic()
@@ -267,7 +278,9 @@ class Emulator:
         overslept = now - before - timeout_s
         if overslept > self.max_oversleep_s:
             self.max_oversleep_s = overslept
-        self.link.advance(now)
+        self._deliver()  # what is due goes out before anything the emulator does for itself
+        if not self._reply_due_within(SPIN_S, now):
+            self.link.advance(now)  # behind by at most one spin window; caught up at the next wake
         for port in self.ports:
             if port.master in readable:
                 try:
@@ -281,6 +294,10 @@ class Emulator:
         self._fire_events(now)
         if self.mocap is not None:
             self.mocap.service(now)
+        self._deliver()
+
+    def _deliver(self) -> None:
+        """Write every reply byte whose time has come to its pty."""
         for port in self.ports:
             out = port.bus.pop_due(time.monotonic())
             if out:
