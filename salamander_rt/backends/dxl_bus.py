@@ -16,7 +16,7 @@ import time
 from dataclasses import dataclass
 
 import serial
-from dynamixel_sdk import COMM_RX_CORRUPT, COMM_SUCCESS, GroupSyncWrite, PacketHandler
+from dynamixel_sdk import COMM_RX_CORRUPT, COMM_SUCCESS, PacketHandler
 
 from salamander_rt.backends.dxl_port import MonotonicPortHandler
 from salamander_rt.errors import BackendError
@@ -39,11 +39,13 @@ class Reply:
 class DxlBus:
     """One serial port with a Protocol 1.0 and a Protocol 2.0 packet handler."""
 
-    def __init__(self, name: str, port: str, baud: int, latency_ms: float) -> None:
+    def __init__(
+        self, name: str, port: str, baud: int, latency_ms: float, port_class: type[MonotonicPortHandler] | None = None
+    ) -> None:
         self.name = name
         self.port_name = port
         self.baud = baud
-        self.port = MonotonicPortHandler(port, latency_ms)
+        self.port = (port_class or MonotonicPortHandler)(port, latency_ms)
         self.p1 = PacketHandler(1.0)
         self.p2 = PacketHandler(2.0)
         self.transactions = 0
@@ -155,12 +157,13 @@ class DxlBus:
             raise self._io(f"write to id {servo_id} failed ({self.handler(protocol).getTxRxResult(result)})")
 
     def sync_write2(self, address: int, size: int, values: dict[int, int]) -> None:
-        """One Protocol 2.0 Sync Write of ``size``-byte values."""
-        group = GroupSyncWrite(self.port, self.p2, address, size)
-        for servo_id, value in values.items():
-            group.addParam(servo_id, list(int(value).to_bytes(size, "little")))
+        """One Protocol 2.0 Sync Write of ``size``-byte values (the parameters ``GroupSyncWrite`` would
+        build, without building the group every tick)."""
+        param = [
+            byte for servo_id, value in values.items() for byte in (servo_id, *int(value).to_bytes(size, "little"))
+        ]
         try:
-            result = group.txPacket()
+            result = self.p2.syncWriteTxOnly(self.port, address, size, param, len(param))
         except IO_ERRORS as exc:
             raise self._io(str(exc)) from None
         self.transactions += 1

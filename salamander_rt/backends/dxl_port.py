@@ -7,6 +7,11 @@ one missing reply costs ≈ 34 ms. This subclass uses ``time.monotonic()`` and
 ``bytes × byte time + 2 × latency_timer_ms + replies × return delay + margin_ms`` with the latency
 timer the port really has and the servos' Return Delay Time (the maximum, 508 µs, until arming has set
 it). The margin covers the host's and the emulator's scheduling jitter.
+
+Its ``readPort`` reads the (non-blocking) descriptor directly and, when nothing has arrived, blocks
+in ``select`` until bytes come or the packet timeout ends; the stock one returns at once, so the
+SDK's receive loop spins a core for the whole wait. :class:`SpinningPortHandler` keeps the stock
+read (same clock and timeouts otherwise): ``bench/host_cpu.py`` measures one against the other.
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ import time
 from pathlib import Path
 
 from dynamixel_sdk import PortHandler
+from serial import SerialException
 
 SYSFS_USB_SERIAL = Path("/sys/bus/usb-serial/devices")
 DEFAULT_LATENCY_TIMER_MS = 1.0
@@ -36,6 +42,15 @@ def latency_timer_ms(port: str, sysfs: Path = SYSFS_USB_SERIAL) -> float | None:
         return None
 
 
+def _read_now(fd: int, length: int) -> bytes:
+    """What the non-blocking ``fd`` holds, up to ``length`` bytes (``b""``: nothing yet — the port is in
+    raw mode with VMIN = VTIME = 0, so an empty read is not end of file)."""
+    try:
+        return os.read(fd, length)
+    except BlockingIOError:
+        return b""
+
+
 class MonotonicPortHandler(PortHandler):  # type: ignore[misc]
     """``PortHandler`` with a monotonic clock and a packet timeout for a given latency timer."""
 
@@ -48,15 +63,19 @@ class MonotonicPortHandler(PortHandler):  # type: ignore[misc]
         self.return_delay_ms = MAX_RETURN_DELAY_MS
 
     def readPort(self, length: int) -> bytes:
-        """Like the stock method, but when nothing has arrived it blocks on the port (``select``) until
-        bytes arrive or the packet timeout ends, instead of letting the SDK's receive loop spin a core."""
-        data: bytes = self.ser.read(length)
+        """Up to ``length`` bytes; when nothing has arrived, blocks on the port (``select``) until bytes
+        arrive or the packet timeout ends, instead of letting the SDK's receive loop spin a core."""
+        if length <= 0:  # the SDK asks for 0 bytes when its packet is complete
+            return b""
+        fd = self.ser.fileno()
+        data = _read_now(fd, length)
         if data:
             return data
         remaining_ms = self.packet_timeout - self.getTimeSinceStart()
-        if remaining_ms > 0:
-            select.select([self.ser.fileno()], [], [], remaining_ms / 1000.0)
-            data = self.ser.read(length)
+        if remaining_ms > 0 and select.select([fd], [], [], remaining_ms / 1000.0)[0]:
+            data = _read_now(fd, length)
+            if not data:  # readable yet empty: a vanished USB device (pyserial reports it the same way)
+                raise SerialException("device reports readiness to read but returned no data (device disconnected?)")
         return data
 
     def getCurrentTime(self) -> float:
@@ -71,3 +90,11 @@ class MonotonicPortHandler(PortHandler):  # type: ignore[misc]
         replies = max(1, round(reply_bytes / MIN_STATUS_BYTES))
         wire = self.tx_time_per_byte * reply_bytes + replies * self.return_delay_ms
         return float(wire + 2.0 * self.latency_ms + self.margin_ms)
+
+
+class SpinningPortHandler(MonotonicPortHandler):
+    """The SDK's own read path (``readPort`` returns at once, so its receive loop busy-waits), with
+    the clock and timeouts of :class:`MonotonicPortHandler`. Only for ``bench/host_cpu.py``."""
+
+    def readPort(self, length: int) -> bytes:
+        return bytes(PortHandler.readPort(self, length))

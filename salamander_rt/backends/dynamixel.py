@@ -2,11 +2,15 @@
 
 Per tick and bus (the bus plan in ``docs/architecture.md``): ``read`` = one Protocol 2.0 Sync Read
 of the 6 bytes at address 37 (position, speed, load) from the XL-320s plus one Protocol 1.0 read of
-the 6 bytes at address 36 from the AX-12A, and every ``health_poll_every_ticks`` one servo's voltage,
-temperature and alarms; ``write`` = one Protocol 2.0 Sync Write of goal positions plus one Protocol
-1.0 write. A missing reply is retried while the tick's read budget lasts, then the joint is marked
-stale (its last value is kept); stale for more than ``stale_budget_ticks`` in a row, or any servo
-alarm, raises :class:`BackendError`, which the loop takes to its safe stop.
+the 6 bytes at address 36 from the AX-12A; ``write`` = one Protocol 2.0 Sync Write of goal positions
+plus one Protocol 1.0 write. Every ``health_poll_every_ticks`` ticks (and at arming) the same two
+reads run on to the temperature register (XL-320 37–46, AX-12A 36–43), so every servo's voltage and
+temperature come with that tick's feedback: 34 more bytes on the wire, no extra transaction. Alarms
+need no poll: every status packet's error byte carries them (Protocol 2.0 alert bit → Hardware Error
+Status; Protocol 1.0 overload/overheating/input voltage bits). A missing reply is retried while the
+tick's read budget lasts, then the joint is marked stale (its last value is kept); stale for more
+than ``stale_budget_ticks`` in a row, or any servo alarm, raises :class:`BackendError`, which the
+loop takes to its safe stop.
 """
 
 from __future__ import annotations
@@ -32,7 +36,7 @@ from salamander_rt.backends.dxl_arming import (
     torque_off,
 )
 from salamander_rt.backends.dxl_bus import DxlBus, Reply
-from salamander_rt.backends.dxl_port import DEFAULT_LATENCY_TIMER_MS, latency_timer_ms
+from salamander_rt.backends.dxl_port import DEFAULT_LATENCY_TIMER_MS, MonotonicPortHandler, latency_timer_ms
 from salamander_rt.backends.frames import JointCommand, SensorFrame
 from salamander_rt.config import Calibration
 from salamander_rt.errors import BackendError
@@ -47,6 +51,8 @@ STRICT_READ_TIMEOUT_S = 0.1
 P2_ALERT = 0x80
 P1_ALARM_BITS = {0x20: "overload", 0x04: "overheating", 0x01: "input voltage"}
 HW_ERROR_BITS = {0x01: "overload", 0x02: "overheating", 0x04: "input voltage"}
+FEEDBACK_BYTES = 6
+"""Present position, speed and load (``FEEDBACK_BLOCK``), 2 bytes each, on both models."""
 
 
 class DynamixelBackend(Backend):
@@ -54,7 +60,15 @@ class DynamixelBackend(Backend):
 
     name = "dynamixel"
 
-    def __init__(self, calibration: Calibration, *, port: str | None = None) -> None:
+    def __init__(
+        self,
+        calibration: Calibration,
+        *,
+        port: str | None = None,
+        port_class: type[MonotonicPortHandler] | None = None,
+    ) -> None:
+        """``port_class`` replaces the serial port handler (``bench/host_cpu.py`` passes the SDK's
+        spinning read path)."""
         super().__init__(calibration)
         robot = calibration.robot
         self.config = robot.dynamixel
@@ -71,7 +85,7 @@ class DynamixelBackend(Backend):
                 type(bus_configs[0])(bus_configs[0].name, port, bus_configs[0].baud, bus_configs[0].mixed_protocols)
             ]
         self.buses = {
-            b.name: DxlBus(b.name, b.port, b.baud, latency_timer_ms(b.port) or DEFAULT_LATENCY_TIMER_MS)
+            b.name: DxlBus(b.name, b.port, b.baud, latency_timer_ms(b.port) or DEFAULT_LATENCY_TIMER_MS, port_class)
             for b in bus_configs
         }
         self.links = make_links(robot.joints, self.buses)
@@ -84,10 +98,11 @@ class DynamixelBackend(Backend):
         self._stale_run = np.zeros(n, dtype=np.int64)
         self.stale_reads = np.zeros(n, dtype=np.int64)
         self.retries = 0
+        self.health_reads = 0
+        """Ticks whose feedback read carried voltage and temperature (arming reads included)."""
         self._tick = 0
-        self._health_next = 0
-        self._health_due = False
-        self._last_read_s = 0.0
+        self._sign = np.array([link.joint.sign for link in self.links], dtype=np.float64)
+        self._offset = np.array([link.joint.zero_offset_rad for link in self.links])
         self._xl = {
             bus: [link for link in self.links if link.bus is bus and link.protocol == 2] for bus in self.buses.values()
         }
@@ -165,11 +180,6 @@ class DynamixelBackend(Backend):
                 f"(budget {self.config.stale_budget_ticks}) — check its cable and power"
             )
         self._tick += 1
-        self._health_due = self._health_due or self._tick % self.config.health_poll_every_ticks == 0
-        budget_s = self.config.read_budget_fraction * self.period_s
-        if self._health_due and self._time_left(time.monotonic() - self._last_read_s, budget_s, self.links[0]) > 0:
-            self._poll_health()  # postponed to a later tick when this one has used its budget
-            self._health_due = False
         return SensorFrame(
             time.monotonic(),
             self._position.copy(),
@@ -181,16 +191,19 @@ class DynamixelBackend(Backend):
         )
 
     def _write(self, command: JointCommand) -> None:
+        ticks = rad_to_ticks(command.position_rad, self._sign, self._offset).tolist()
         for bus in self.buses.values():
-            goals = {link.servo_id: self._goal_tick(link, command) for link in self._xl[bus]}
-            if goals:
-                bus.sync_write2(self._xl[bus][0].table[Field.GOAL_POSITION].address, 2, goals)
+            xl = self._xl[bus]
+            if xl:
+                goals = {link.servo_id: ticks[link.index] for link in xl}
+                bus.sync_write2(xl[0].table[Field.GOAL_POSITION].address, 2, goals)
             for link in self._ax[bus]:
-                link.write(Field.GOAL_POSITION, self._goal_tick(link, command))
+                link.write(Field.GOAL_POSITION, ticks[link.index])
 
     def stats(self) -> dict[str, object]:
         return {
             "retries": self.retries,
+            "health_reads": self.health_reads,
             "stale_reads": {
                 link.joint.name: int(self.stale_reads[link.index])
                 for link in self.links
@@ -201,40 +214,51 @@ class DynamixelBackend(Backend):
         }
 
     # -- helpers ----------------------------------------------------------------------------------------
-    def _goal_tick(self, link: ServoLink, command: JointCommand) -> int:
-        j = link.joint
-        return int(rad_to_ticks(command.position_rad[link.index], j.sign, j.zero_offset_rad))
-
     def _read_all(self, strict: bool) -> NDArray[np.bool_]:
-        """One feedback read of every servo, then retries of the missing ones while the read budget
-        allows a whole retry; returns which joints got a fresh reply."""
+        """One feedback read of every servo (run on to voltage and temperature when the health poll is
+        due or ``strict``), then retries of the missing ones while the read budget allows a whole retry;
+        returns which joints got a fresh reply. Replies are decoded after the last transaction, so each
+        read goes on the wire as soon as the one before it has ended."""
         start = time.monotonic()
         budget_s = self.config.read_budget_fraction * self.period_s
-        fresh = np.zeros(len(self.links), dtype=bool)
+        health = strict or self._tick % self.config.health_poll_every_ticks == 0
+        replies: dict[int, Reply] = {}
         for bus in self.buses.values():
             xl = self._xl[bus]
             if xl:
-                replies = bus.sync_read2(self._feedback_address(xl[0]), 6, [link.servo_id for link in xl])
-                for link in xl:
-                    fresh[link.index] = self._take(link, replies.get(link.servo_id))
+                got = bus.sync_read2(
+                    self._feedback_address(xl[0]), self._read_length(xl[0], health), [link.servo_id for link in xl]
+                )
+                replies.update({link.index: got[link.servo_id] for link in xl if link.servo_id in got})
             for link in self._ax[bus]:
-                fresh[link.index] = self._take(
-                    link, bus.read(1, link.servo_id, self._feedback_address(link), 6, flush_late=strict)
-                )
+                self._keep(replies, link, self._read_one(link, health, strict))
         for link in self.links:
-            while not fresh[link.index] and (strict or self._time_left(start, budget_s, link) > 0):
+            while link.index not in replies and (strict or self._time_left(start, budget_s, link) > 0):
                 self.retries += 1
-                fresh[link.index] = self._take(
-                    link,
-                    link.bus.read(link.protocol, link.servo_id, self._feedback_address(link), 6, flush_late=strict),
-                )
-                if strict and not fresh[link.index] and time.monotonic() - start > STRICT_READ_TIMEOUT_S:
+                self._keep(replies, link, self._read_one(link, health, strict))
+                if strict and link.index not in replies and time.monotonic() - start > STRICT_READ_TIMEOUT_S:
                     break
-        if strict and not fresh.all():
-            missing = ", ".join(link.label() for link in self.links if not fresh[link.index])
+        if strict and len(replies) < len(self.links):
+            missing = ", ".join(link.label() for link in self.links if link.index not in replies)
             raise BackendError(f"no feedback from {missing}")
-        self._last_read_s = time.monotonic() - start
-        return fresh
+        self.health_reads += health
+        return self._take(replies, health)
+
+    def _read_one(self, link: ServoLink, health: bool, strict: bool) -> Reply | None:
+        address, length = self._feedback_address(link), self._read_length(link, health)
+        return link.bus.read(link.protocol, link.servo_id, address, length, flush_late=strict)
+
+    @staticmethod
+    def _read_length(link: ServoLink, health: bool) -> int:
+        """The feedback block, or with ``health`` on to Present Temperature (voltage is just before it)."""
+        if not health:
+            return FEEDBACK_BYTES
+        return link.table[Field.PRESENT_TEMPERATURE].address + 1 - link.table[FEEDBACK_BLOCK[0]].address
+
+    @staticmethod
+    def _keep(replies: dict[int, Reply], link: ServoLink, reply: Reply | None) -> None:
+        if reply is not None:
+            replies[link.index] = reply
 
     @staticmethod
     def _feedback_address(link: ServoLink) -> int:
@@ -245,15 +269,27 @@ class DynamixelBackend(Backend):
         """Budget left after one more worst-case read of ``link`` (its timeout)."""
         return budget_s - (time.monotonic() - start) - link.bus.port.timeout_ms(17) / 1000.0
 
-    def _take(self, link: ServoLink, reply: Reply | None) -> bool:
-        if reply is None:
-            return False
-        self._check_alarm(link, reply.error)
-        d, j = reply.data, link.joint
-        self._position[link.index] = float(ticks_to_rad(d[0] | d[1] << 8, j.sign, j.zero_offset_rad))
-        self._velocity[link.index] = speed_raw_to_rad_s(d[2] | d[3] << 8, j.sign)
-        self._load[link.index] = load_raw_to_estimate(d[4] | d[5] << 8, j.sign)
-        return True
+    def _take(self, replies: dict[int, Reply], health: bool) -> NDArray[np.bool_]:
+        """Check every reply's error byte for alarms, then decode them all at once; returns which
+        joints got a fresh reply."""
+        fresh = np.zeros(len(self.links), dtype=bool)
+        for i, reply in replies.items():
+            if reply.error:
+                self._check_alarm(self.links[i], reply.error)
+        if not replies:
+            return fresh
+        index = np.fromiter(replies, dtype=np.int64, count=len(replies))
+        raw = np.frombuffer(b"".join(r.data[:FEEDBACK_BYTES] for r in replies.values()), dtype="<u2").reshape(-1, 3)
+        sign = self._sign[index]
+        self._position[index] = ticks_to_rad(raw[:, 0], sign, self._offset[index])
+        self._velocity[index] = speed_raw_to_rad_s(raw[:, 1], sign)
+        self._load[index] = load_raw_to_estimate(raw[:, 2], sign)
+        if health:  # the last two bytes: Present Voltage (0.1 V) and Present Temperature (°C)
+            tail = np.frombuffer(b"".join(r.data[-2:] for r in replies.values()), dtype=np.uint8).reshape(-1, 2)
+            self._voltage[index] = tail[:, 0] * 0.1
+            self._temperature[index] = tail[:, 1]
+        fresh[index] = True
+        return fresh
 
     def _check_alarm(self, link: ServoLink, error: int) -> None:
         if link.protocol == 2 and error & P2_ALERT:
@@ -271,15 +307,3 @@ class DynamixelBackend(Backend):
 
     def _torque_is_on(self, link: ServoLink) -> bool:
         return read_value(link, Field.TORQUE_ENABLE) == 1
-
-    def _poll_health(self) -> None:
-        link = self.links[self._health_next % len(self.links)]
-        self._health_next += 1
-        start = link.table[Field.PRESENT_VOLTAGE].address
-        length = 6 if link.protocol == 2 else 2  # XL-320: 45..50 ends at the hardware error status
-        reply = link.bus.read(link.protocol, link.servo_id, start, length, flush_late=False)
-        if reply is None:
-            return
-        self._voltage[link.index] = reply.data[0] * 0.1
-        self._temperature[link.index] = float(reply.data[1])
-        self._check_alarm(link, reply.error | (P2_ALERT if link.protocol == 2 and reply.data[-1] else 0))

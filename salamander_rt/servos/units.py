@@ -48,8 +48,14 @@ def quantize_rad(angle_rad: ArrayLike, sign: ArrayLike = 1.0, zero_offset_rad: A
 
 def decode_signed_10bit(raw: int) -> int:
     """Speed/load register value → signed units (+ = CCW, towards higher ticks)."""
-    magnitude = raw & MAGNITUDE_MASK
-    return -magnitude if raw & DIRECTION_BIT else magnitude
+    return int(signed_10bit_units(raw))
+
+
+def signed_10bit_units(raw: ArrayLike) -> NDArray[np.int64]:
+    """:func:`decode_signed_10bit` on scalars or arrays."""
+    r = np.asarray(raw, dtype=np.int64)
+    magnitude = r & MAGNITUDE_MASK
+    return np.asarray(np.where(r & DIRECTION_BIT, -magnitude, magnitude))
 
 
 def encode_signed_10bit(value: int) -> int:
@@ -58,17 +64,17 @@ def encode_signed_10bit(value: int) -> int:
     return magnitude | DIRECTION_BIT if value < 0 else magnitude
 
 
-def speed_raw_to_rad_s(raw: int, sign: float = 1.0) -> float:
-    return sign * decode_signed_10bit(raw) * SPEED_RAD_S_PER_UNIT
+def speed_raw_to_rad_s(raw: ArrayLike, sign: ArrayLike = 1.0) -> NDArray[np.float64]:
+    return np.asarray(np.asarray(sign, dtype=np.float64) * signed_10bit_units(raw) * SPEED_RAD_S_PER_UNIT)
 
 
 def speed_rad_s_to_raw(speed_rad_s: float, sign: float = 1.0) -> int:
     return encode_signed_10bit(round(sign * speed_rad_s / SPEED_RAD_S_PER_UNIT))
 
 
-def load_raw_to_estimate(raw: int, sign: float = 1.0) -> float:
+def load_raw_to_estimate(raw: ArrayLike, sign: ArrayLike = 1.0) -> NDArray[np.float64]:
     """Present load register → load estimate (signed fraction of maximum torque)."""
-    return sign * decode_signed_10bit(raw) * LOAD_FRACTION_PER_UNIT
+    return np.asarray(np.asarray(sign, dtype=np.float64) * signed_10bit_units(raw) * LOAD_FRACTION_PER_UNIT)
 
 
 def load_estimate_to_raw(load_estimate: float, sign: float = 1.0) -> int:
