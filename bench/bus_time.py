@@ -1,83 +1,100 @@
 """Bus time per tick on the dynamixel backend against the pty emulator, beside the bus plan's figure.
 
-Starts ``salamander-rt emulate --physics`` (wire-time model: 10 bits/byte at 1 Mbps, Return Delay 0
-after arming, 1 ms USB latency timer), arms the robot, and times ``read()`` + ``write()`` for
-``--ticks`` ticks at 100 Hz. The theoretical figure is the bus plan in docs/architecture.md:
-227 bytes on the wire (2.27 ms) plus one latency-timer wait per read transaction (2 × 1 ms).
-Run: ``.venv/bin/python bench/bus_time.py``.
+The backend's ``read()`` + ``write()`` run back to back (no wait between ticks), so each tick's time
+is everything one tick costs the bus: its own transactions and the previous tick's writes still on
+the wire when its Sync Read goes out. The theoretical figure is the bus plan (docs/architecture.md):
+227 bytes on the wire at 1 Mbps (2.27 ms) plus one 1 ms latency-timer wait per read transaction; a
+health tick carries 34 bytes more. Effects, side by side in the same run: the emulator of
+:data:`bench.hil.BEFORE` (it slept to each reply's time and woke late) behind this tree's host, and
+the whole revision before. Run: ``python -m bench.bus_time [--quick]``.
 """
 
 from __future__ import annotations
 
-import argparse
-import signal
-import subprocess
-import sys
-import tempfile
-import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from salamander_rt.backends.dynamixel import DynamixelBackend
-from salamander_rt.backends.frames import JointCommand
-from salamander_rt.config import load_calibration
-from salamander_rt.runtime.clock import MonotonicClock
+from bench.common import Effect, Row, Section, main
+from bench.hil import BEFORE, HEALTH_EXTRA_BYTES, HERE, before_tree, emulated_bus, plan_ms, tick_times
 
-BUS_PLAN_BYTES = 38 + 11 + 158 + 20
-READ_TRANSACTIONS = 2
-LATENCY_MS = 1.0
+GOAL_RATIO = 1.2
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--ticks", type=int, default=2000)
-    args = parser.parse_args()
-    calibration = load_calibration()
-    with tempfile.TemporaryDirectory() as tmp:
-        link = Path(tmp) / "u2d2"
-        cli = str(Path(sys.executable).with_name("salamander-rt"))
-        emulator = subprocess.Popen(
-            [cli, "emulate", "--link", str(link), "--static"],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.DEVNULL,
-            text=True,
+def back_to_back(host: Path, emulator: Path, ticks: int) -> dict[str, Any]:
+    with emulated_bus(emulator) as bus:
+        return tick_times(host, bus.link, ticks, 0.0)
+
+
+def split_ms(result: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+    """Tick times (ms) of plain ticks and of health ticks."""
+    ms = np.asarray(result["times_s"]) * 1000
+    health = np.asarray(result["health"], dtype=bool)
+    return ms[~health], ms[health]
+
+
+def measure(quick: bool) -> Section:
+    ticks = 300 if quick else 1500
+    section = Section("HIL bus time per tick")
+    plain_plan, health_plan = plan_ms(), plan_ms(HEALTH_EXTRA_BYTES)
+    now = back_to_back(HERE, HERE, ticks)
+    with before_tree() as before:
+        old_emulator = back_to_back(HERE, before, ticks)
+        old = back_to_back(before, before, ticks)
+    plain, health = split_ms(now)
+    p50, p99 = np.percentile(plain, [50, 99])
+    section.rows.append(
+        Row(
+            "HIL tick time p50, back to back (p99)",
+            f"{p50:.2f} ms ({p99:.2f} ms)",
+            f"{plain_plan:.2f} ms bus plan",
+            f"{p50 / plain_plan:.2f} ({p99 / plain_plan:.2f})",
+            f"<= {GOAL_RATIO} x",
+            p50 / plain_plan <= GOAL_RATIO,
+            f"{len(plain)} plain ticks; what is above the plan is the pty's kernel hops and the host's Python",
         )
-        assert emulator.stdout is not None
-        while not emulator.stdout.readline().startswith("ready:"):
-            pass
-        try:
-            backend = DynamixelBackend(calibration, port=str(link))
-            backend.open()
-            backend.enable_torque()
-            clock, period = MonotonicClock(), calibration.robot.control_period_s
-            goal = JointCommand(np.zeros(9))
-            times, start = [], clock.now()
-            for k in range(args.ticks):
-                clock.wait_until(start + k * period)
-                t0 = time.perf_counter()
-                backend.read()
-                backend.write(goal)
-                times.append(time.perf_counter() - t0)
-            stats = backend.stats()
-            backend.close()
-        finally:
-            emulator.send_signal(signal.SIGTERM)
-            emulator.wait(timeout=20)
-    ms = np.asarray(times) * 1000
-    wire_ms = BUS_PLAN_BYTES * 10 / 1e6 * 1000
-    theory_ms = wire_ms + READ_TRANSACTIONS * LATENCY_MS
-    p50, p99 = np.percentile(ms, 50), np.percentile(ms, 99)
-    print(f"dynamixel backend on the pty emulator, {args.ticks} ticks at 100 Hz (health poll every 10 ticks included):")
-    print(f"  {'figure':<44}{'value':>10}")
-    print(f"  {'bus plan: bytes per tick':<44}{BUS_PLAN_BYTES:>10d}")
-    print(f"  {'bus plan: wire time (ms)':<44}{wire_ms:>10.2f}")
-    print(f"  {'bus plan: + 2 x 1 ms latency timer (ms)':<44}{theory_ms:>10.2f}")
-    print(f"  {'measured read+write per tick p50 (ms)':<44}{p50:>10.2f}")
-    print(f"  {'measured read+write per tick p99 (ms)':<44}{p99:>10.2f}")
-    print(f"  {'ratio p50 / theoretical':<44}{p50 / theory_ms:>10.2f}   (goal <= 1.2, issue 8)")
-    print(f"  {'retries / failed transactions':<44}{stats['retries']!s:>5} / {stats['failed_transactions']!s}")
+    )
+    if len(health):
+        h50, h99 = np.percentile(health, [50, 99])
+        section.rows.append(
+            Row(
+                "HIL health tick time p50 (p99)",
+                f"{h50:.2f} ms ({h99:.2f} ms)",
+                f"{health_plan:.2f} ms bus plan + 34 B",
+                f"{h50 / health_plan:.2f} ({h99 / health_plan:.2f})",
+                f"<= {GOAL_RATIO} x",
+                h50 / health_plan <= GOAL_RATIO,
+                f"{len(health)} ticks whose reads ran on to voltage and temperature (every servo at once)",
+            )
+        )
+    emulator_p50 = float(np.percentile(split_ms(old_emulator)[0], 50))
+    old_p50 = float(np.percentile(np.asarray(old["times_s"]) * 1000, 50))
+    section.effects += [
+        Effect(
+            "emulator: absolute deadlines, last 200 µs spun (replies at their wire-model time)",
+            "tick time p50, this host",
+            f"{emulator_p50:.2f} ms",
+            f"{p50:.2f} ms",
+            f"{emulator_p50 - p50:+.2f} ms",
+            f"off = the emulator of {BEFORE}",
+        ),
+        Effect(
+            "all HIL-rate changes (emulator, host path, health fold)",
+            "tick time p50",
+            f"{old_p50:.2f} ms",
+            f"{p50:.2f} ms",
+            f"{old_p50 / p50:.2f} x faster",
+            f"off = {BEFORE} (its health poll never ran: the read budget never had room)",
+        ),
+    ]
+    stats = now["stats"]
+    section.notes.append(
+        f"{ticks} ticks per run; this tree: retries {stats['retries']}, failed transactions "
+        f"{stats['failed_transactions']} (arming's pings included)"
+    )
+    return section
 
 
 if __name__ == "__main__":
-    main()
+    main(measure, "HIL bus time per tick")

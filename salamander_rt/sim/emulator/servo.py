@@ -64,6 +64,8 @@ class ServoJournal:
     alarms: list[str] = field(default_factory=list)
     writes: list[str] = field(default_factory=list)
     """Every register write but goal positions, in order, as ``NAME=value``."""
+    temperature_reads: int = 0
+    """Reads that covered Present Temperature (the host's health poll)."""
 
 
 class EmulatedServo:
@@ -75,6 +77,7 @@ class EmulatedServo:
         self.firmware = firmware
         self.memory = bytearray(table.size)
         self.journal = ServoJournal()
+        self._temperature_address = table[Field.PRESENT_TEMPERATURE].address
         self.alarm = Alarm(0)
         self.voltage_v = 7.4 if table.protocol == 2 else 12.0
         self.temperature_c = 30.0
@@ -147,6 +150,7 @@ class EmulatedServo:
         if length < 1 or address < 0 or address + length > self.table.size:
             return self._range_error(), b""
         self._refresh_sensors()
+        self.journal.temperature_reads += address <= self._temperature_address < address + length
         return self.status_error(), bytes(self.memory[address : address + length])
 
     def write(self, address: int, data: bytes) -> int:

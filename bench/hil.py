@@ -1,0 +1,184 @@
+"""What the HIL benchmarks share: the bus plan's figures, the emulator and the loop in subprocesses
+of a chosen source tree, and the revision before issue 8's changes to compare with.
+
+Every measurement runs in subprocesses whose ``PYTHONPATH`` is a source tree: this checkout, or
+:data:`BEFORE` checked out in a temporary ``git worktree`` — so the before/after effects are measured
+side by side in one bench run, on the same machine load. The emulator runs with ``--static`` (servos
+that hold what they are told: the twin's physics would only take CPU from the host on a 2-core
+machine; the wire-time model is the same) at SCHED_FIFO, the loop at a lower SCHED_FIFO priority, as
+in ``tests/test_hil.py``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+from collections.abc import Iterator
+from contextlib import ExitStack, contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from bench.common import CLI, emulator
+
+HERE = Path(__file__).resolve().parents[1]
+"""This checkout (the tree the bench itself runs from)."""
+
+BEFORE = "9e3b034"
+"""The revision before the HIL-rate changes (deadline-spun emulator, folded health poll, leaner
+host path); its effects are measured against it."""
+
+BAUD = 1_000_000
+LATENCY_MS = 1.0
+BUS_PLAN_BYTES = 38 + 11 + 158 + 20
+"""Sync Write, P1 write, Sync Read of 8 × 6 bytes, P1 read of 6 bytes (docs/architecture.md)."""
+HEALTH_EXTRA_BYTES = 8 * 4 + 2
+"""A health tick's reads run on to Present Temperature: 4 more bytes per XL-320 reply, 2 for the AX-12A."""
+READ_TRANSACTIONS = 2
+EMULATOR_PRIORITY, LOOP_PRIORITY = "20", "10"
+
+
+def plan_ms(extra_bytes: int = 0) -> float:
+    """The bus plan's time per tick: wire time plus one latency-timer wait per read transaction."""
+    return (BUS_PLAN_BYTES + extra_bytes) * 10 / BAUD * 1000 + READ_TRANSACTIONS * LATENCY_MS
+
+
+@contextmanager
+def pythonpath(tree: Path) -> Iterator[None]:
+    """Subprocesses started inside import ``salamander_rt`` from ``tree``."""
+    old = os.environ.get("PYTHONPATH")
+    os.environ["PYTHONPATH"] = str(tree)
+    try:
+        yield
+    finally:
+        if old is None:
+            del os.environ["PYTHONPATH"]
+        else:
+            os.environ["PYTHONPATH"] = old
+
+
+@contextmanager
+def before_tree() -> Iterator[Path]:
+    """:data:`BEFORE` checked out in a temporary detached worktree (removed on exit)."""
+    tmp = Path(tempfile.mkdtemp(prefix="bench-before-"))
+    tree = tmp / "tree"
+    subprocess.run(
+        ["git", "-C", str(HERE), "worktree", "add", "--detach", str(tree), BEFORE], check=True, capture_output=True
+    )
+    try:
+        yield tree
+    finally:
+        subprocess.run(["git", "-C", str(HERE), "worktree", "remove", "--force", str(tree)], capture_output=True)
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+@dataclass
+class EmulatorRun:
+    link: Path
+    """The port to open."""
+    journal: dict[str, Any] = field(default_factory=dict)
+    """What the servos saw (``--journal``), filled once the emulator has exited."""
+
+
+@contextmanager
+def emulated_bus(tree: Path, *args: str) -> Iterator[EmulatorRun]:
+    """``salamander-rt emulate --static`` of ``tree`` at SCHED_FIFO, until the block ends."""
+    with tempfile.TemporaryDirectory() as tmp, ExitStack() as stack:
+        run, journal = EmulatorRun(Path(tmp) / "u2d2"), Path(tmp) / "journal.json"
+        with pythonpath(tree):
+            flags = ["--static", "--realtime-priority", EMULATOR_PRIORITY, "--journal", str(journal), *args]
+            stack.enter_context(emulator(run.link, *flags))
+        yield run
+        stack.close()
+        run.journal.update(json.loads(journal.read_text()))
+
+
+def calibration_at(rate_hz: float, folder: Path) -> Path:
+    """A copy of ``calibration/`` in ``folder`` with ``control_rate_hz`` set to ``rate_hz``."""
+    target = folder / f"calibration-{rate_hz:g}hz"
+    shutil.copytree(HERE / "calibration", target)
+    robot = target / "robot.toml"
+    text, n = re.subn(r"(?m)^control_rate_hz = .*$", f"control_rate_hz = {rate_hz:.1f}", robot.read_text())
+    assert n == 1, "robot.toml has no control_rate_hz line"
+    robot.write_text(text)
+    return target
+
+
+def run_loop(tree: Path, link: Path, rate_hz: float, walk_s: float) -> dict[str, Any]:
+    """``salamander-rt run --backend dynamixel`` of ``tree`` at ``rate_hz`` for ``walk_s`` of walking;
+    its ``--json`` result (ticks, overruns, timing, backend counters)."""
+    with tempfile.TemporaryDirectory() as tmp, pythonpath(tree):
+        out = Path(tmp) / "run.json"
+        config = calibration_at(rate_hz, Path(tmp))
+        args = ["--config", str(config), "--duration", str(walk_s), "--json", str(out), "--no-log"]
+        args += ["--backend", "dynamixel", "--port", str(link), "--realtime-priority", LOOP_PRIORITY]
+        done = subprocess.run([CLI, "run", *args], capture_output=True, text=True, timeout=walk_s + 60, cwd=tree)
+        if not out.exists():
+            raise RuntimeError(f"the run at {rate_hz:g} Hz failed (exit {done.returncode}): {done.stderr[-2000:]}")
+        result: dict[str, Any] = json.loads(out.read_text())
+        result["exit_code"] = done.returncode
+        return result
+
+
+TICK_WORKER = """
+import json, sys, time
+import numpy as np
+from salamander_rt.backends import dxl_port
+from salamander_rt.backends.dynamixel import DynamixelBackend
+from salamander_rt.backends.frames import JointCommand
+from salamander_rt.config import load_calibration
+from salamander_rt.realtime import use_realtime_priority
+from salamander_rt.runtime.clock import MonotonicClock
+
+link, ticks, rate_hz, port_class, priority = sys.argv[1:6]
+kwargs = {"port_class": getattr(dxl_port, port_class)} if port_class else {}
+if int(priority):
+    use_realtime_priority(int(priority), "bench")
+calibration = load_calibration()
+backend = DynamixelBackend(calibration, port=link, **kwargs)
+backend.open()
+backend.enable_torque()
+goal = JointCommand(np.zeros(len(calibration.robot.joints)))
+clock, period = MonotonicClock(), 1.0 / float(rate_hz) if float(rate_hz) else 0.0
+times, health, cpu = [], [], 0.0
+start = clock.now()
+for k in range(int(ticks)):
+    clock.wait_until(start + k * period)
+    polls = getattr(backend, "health_reads", 0)
+    t0, c0 = time.perf_counter(), time.process_time()
+    backend.read()
+    backend.write(goal)
+    cpu += time.process_time() - c0
+    times.append(time.perf_counter() - t0)
+    health.append(getattr(backend, "health_reads", 0) > polls)
+stats = backend.stats()
+backend.close()
+print(json.dumps({"times_s": times, "health": health, "cpu_s": cpu, "stats": stats}))
+"""
+"""Runs in a subprocess of either tree, so it uses only what both have (``port_class`` is this tree's)."""
+
+
+def tick_times(
+    tree: Path, link: Path, ticks: int, rate_hz: float, port_class: str = "", priority: str = LOOP_PRIORITY
+) -> dict[str, Any]:
+    """``read()`` + ``write()`` of ``tree``'s dynamixel backend, ``ticks`` times at ``rate_hz`` (0: back
+    to back), with ``port_class`` from ``dxl_port`` if given, at SCHED_FIFO ``priority`` ("0": normal
+    scheduling); per-tick times (s), which ticks carried the health read, the process CPU time spent in
+    the ticks (s) and the backend's counters."""
+    with pythonpath(tree):
+        done = subprocess.run(
+            [sys.executable, "-c", TICK_WORKER, str(link), str(ticks), str(rate_hz), port_class, priority],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            cwd=tree,  # ``-c`` puts the working directory first on sys.path
+        )
+    if done.returncode != 0:
+        raise RuntimeError(f"tick worker failed: {done.stderr[-2000:]}")
+    result: dict[str, Any] = json.loads(done.stdout.strip().splitlines()[-1])
+    return result

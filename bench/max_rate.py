@@ -1,0 +1,97 @@
+"""The highest control rate the real loop keeps with zero overruns in HIL, beside the bus plan's limit.
+
+``salamander-rt run --backend dynamixel`` (the real ``ControlLoop``, the real SDK, a real pty) walks
+against ``salamander-rt emulate --static`` at each rate of an ascending sweep, with a copy of
+``calibration/`` whose ``control_rate_hz`` is changed; the sweep stops after two rates in a row with
+overruns. The bus-limited rate is one tick of the bus plan (227 bytes at 1 Mbps + 2 × 1 ms latency
+timer). Effect, side by side: the host of the revision before (:data:`bench.hil.BEFORE`) at 200 Hz on
+the same emulator — its overruns, and how often the emulator saw voltage and temperature read.
+Run: ``python -m bench.max_rate [--quick]``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from bench.common import Effect, Row, Section, main
+from bench.hil import BEFORE, HERE, before_tree, emulated_bus, plan_ms, run_loop
+
+GOAL_HZ = 200.0
+FULL_RATES = (100.0, 125.0, 150.0, 175.0, 200.0, 210.0, 220.0, 230.0)
+QUICK_RATES = (100.0, 200.0)
+
+
+def run_at(host: Path, rate_hz: float, walk_s: float) -> dict[str, Any]:
+    """One run of ``host``'s loop at ``rate_hz`` against this tree's emulator (it counts the reads that
+    covered Present Temperature, whichever host asked); the run's result with the emulator journal."""
+    with emulated_bus(HERE) as bus:
+        result = run_loop(host, bus.link, rate_hz, walk_s)
+    result["journal"] = bus.journal
+    return result
+
+
+def sweep(rates: tuple[float, ...], walk_s: float) -> dict[float, dict[str, Any]]:
+    """Runs at each rate, ascending, until two in a row have overruns."""
+    results: dict[float, dict[str, Any]] = {}
+    failed_in_a_row = 0
+    for rate in rates:
+        results[rate] = run_at(HERE, rate, walk_s)
+        failed_in_a_row = failed_in_a_row + 1 if results[rate]["overruns"] else 0
+        if failed_in_a_row == 2:
+            break
+    return results
+
+
+def health_reads_per_s(result: dict[str, Any]) -> float:
+    """How often each servo's voltage and temperature were read, per second of the run (mean over servos)."""
+    servos = result["journal"]["servos"]
+    return sum(s["temperature_reads"] for s in servos) / len(servos) / result["wall_time_s"]
+
+
+def describe(rate: float, result: dict[str, Any]) -> str:
+    return f"{rate:g} Hz: {result['overruns']} overruns in {result['ticks']} ticks"
+
+
+def measure(quick: bool) -> Section:
+    walk_s = 3.0 if quick else 20.0
+    rates = QUICK_RATES if quick else FULL_RATES
+    section = Section("HIL maximum control rate")
+    results = sweep(rates, walk_s)
+    with before_tree() as before:
+        old = run_at(before, GOAL_HZ, min(walk_s, 10.0))
+    clean = [rate for rate, result in results.items() if result["overruns"] == 0 and result["exit_code"] == 0]
+    best = max(clean, default=0.0)
+    limit_hz = 1000.0 / plan_ms()
+    sweep_text = "; ".join(describe(rate, result) for rate, result in results.items())
+    section.rows.append(
+        Row(
+            "highest rate with zero overruns in HIL",
+            f"{best:g} Hz" if best else "none of the sweep",
+            f"{limit_hz:.0f} Hz bus-limited",
+            f"{best / limit_hz:.2f}",
+            f">= {GOAL_HZ:g} Hz",
+            best >= GOAL_HZ,
+            f"{walk_s:g} s walking per rate; {sweep_text}",
+        )
+    )
+    now = results.get(GOAL_HZ) or run_at(HERE, GOAL_HZ, min(walk_s, 10.0))
+    section.effects.append(
+        Effect(
+            "HIL-rate changes (emulator timing, host path, health fold)",
+            f"overruns at {GOAL_HZ:g} Hz; voltage/temperature reads per servo per s",
+            f"{old['overruns']} in {old['ticks']} ticks; {health_reads_per_s(old):.1f}/s",
+            f"{now['overruns']} in {now['ticks']} ticks; {health_reads_per_s(now):.1f}/s",
+            f"{old['overruns'] - now['overruns']:+d} overruns; health read at {GOAL_HZ:g} Hz",
+            f"off = the host of {BEFORE} on this emulator, {min(walk_s, 10.0):g} s walking (reads at arming count too)",
+        )
+    )
+    section.notes.append(
+        "an overrun is a tick that ended after the next deadline (ControlLoop's count); the emulator runs "
+        "at SCHED_FIFO 20, the loop at 10, on a 2-core machine shared with other work"
+    )
+    return section
+
+
+if __name__ == "__main__":
+    main(measure, "HIL maximum control rate")
