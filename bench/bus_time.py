@@ -27,23 +27,32 @@ def back_to_back(host: Path, emulator: Path, ticks: int) -> dict[str, Any]:
         return tick_times(host, bus.link, ticks, 0.0)
 
 
-def split_ms(result: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
-    """Tick times (ms) of plain ticks and of health ticks."""
-    ms = np.asarray(result["times_s"]) * 1000
-    health = np.asarray(result["health"], dtype=bool)
+def split_ms(results: list[dict[str, Any]]) -> tuple[np.ndarray, np.ndarray]:
+    """Tick times (ms) of plain ticks and of health ticks, over all rounds."""
+    ms = np.concatenate([np.asarray(r["times_s"]) * 1000 for r in results])
+    health = np.concatenate([np.asarray(r["health"], dtype=bool) for r in results])
     return ms[~health], ms[health]
 
 
+def p50_ms(results: list[dict[str, Any]]) -> float:
+    """Median plain-tick time (ms): the median of each round's median."""
+    return float(np.median([np.percentile(split_ms([r])[0], 50) for r in results]))
+
+
 def measure(quick: bool) -> Section:
-    ticks = 300 if quick else 1500
+    ticks, rounds = (300, 1) if quick else (600, 2)
     section = Section("HIL bus time per tick")
     plain_plan, health_plan = plan_ms(), plan_ms(HEALTH_EXTRA_BYTES)
-    now = back_to_back(HERE, HERE, ticks)
+    now: list[dict[str, Any]] = []
+    old_emulator: list[dict[str, Any]] = []
+    old: list[dict[str, Any]] = []
     with before_tree() as before:
-        old_emulator = back_to_back(HERE, before, ticks)
-        old = back_to_back(before, before, ticks)
+        for _ in range(rounds):  # alternating, so the machine's load changes hit all three alike
+            now.append(back_to_back(HERE, HERE, ticks))
+            old_emulator.append(back_to_back(HERE, before, ticks))
+            old.append(back_to_back(before, before, ticks))
     plain, health = split_ms(now)
-    p50, p99 = np.percentile(plain, [50, 99])
+    p50, p99 = p50_ms(now), float(np.percentile(plain, 99))
     section.rows.append(
         Row(
             "HIL tick time p50, back to back (p99)",
@@ -68,15 +77,14 @@ def measure(quick: bool) -> Section:
                 f"{len(health)} ticks whose reads ran on to voltage and temperature (every servo at once)",
             )
         )
-    emulator_p50 = float(np.percentile(split_ms(old_emulator)[0], 50))
-    old_p50 = float(np.percentile(np.asarray(old["times_s"]) * 1000, 50))
+    emulator_p50, old_p50 = p50_ms(old_emulator), p50_ms(old)
     section.effects += [
         Effect(
             "emulator: absolute deadlines, last 200 µs spun (replies at their wire-model time)",
             "tick time p50, this host",
             f"{emulator_p50:.2f} ms",
             f"{p50:.2f} ms",
-            f"{emulator_p50 - p50:+.2f} ms",
+            f"{p50 - emulator_p50:+.2f} ms per tick",
             f"off = the emulator of {BEFORE}",
         ),
         Effect(
@@ -84,14 +92,16 @@ def measure(quick: bool) -> Section:
             "tick time p50",
             f"{old_p50:.2f} ms",
             f"{p50:.2f} ms",
-            f"{old_p50 / p50:.2f} x faster",
+            f"{p50 - old_p50:+.2f} ms per tick",
             f"off = {BEFORE} (its health poll never ran: the read budget never had room)",
         ),
     ]
-    stats = now["stats"]
+    retries = sum(r["stats"]["retries"] for r in now)
+    failed = sum(r["stats"]["failed_transactions"] for r in now)
     section.notes.append(
-        f"{ticks} ticks per run; this tree: retries {stats['retries']}, failed transactions "
-        f"{stats['failed_transactions']} (arming's pings included)"
+        f"{rounds} round(s) of {ticks} ticks per configuration, alternating; p50 = median of the rounds' "
+        f"medians, p99 over all ticks; this tree: {retries} retries, {failed} failed transactions (arming's pings "
+        "included)"
     )
     return section
 

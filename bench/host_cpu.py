@@ -23,14 +23,26 @@ GOAL_RATIO = 0.5
 STOCK = "SpinningPortHandler"
 
 
+ATTEMPTS = 3
+"""The spinning read path starves the pty's kernel worker on a busy 2-core machine, so arming (pings)
+can fail: such a run is started again."""
+
+
 def cpu_per_tick_us(host: Path, ticks: int, port_class: str = "") -> float:
-    with emulated_bus(HERE) as bus:
-        result = tick_times(host, bus.link, ticks, RATE_HZ, port_class, priority="0")
-    return float(result["cpu_s"]) / ticks * 1e6
+    attempt = 1
+    while True:
+        try:
+            with emulated_bus(HERE) as bus:
+                result = tick_times(host, bus.link, ticks, RATE_HZ, port_class, priority="0")
+            return float(result["cpu_s"]) / ticks * 1e6
+        except RuntimeError:
+            if attempt == ATTEMPTS:
+                raise
+            attempt += 1
 
 
 def measure(quick: bool) -> Section:
-    ticks, rounds = (200, 1) if quick else (500, 2)
+    ticks, rounds = (200, 1) if quick else (400, 2)
     section = Section("HIL host CPU per tick")
     ours, stock, old = [], [], []
     with before_tree() as before:

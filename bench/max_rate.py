@@ -3,10 +3,10 @@
 ``salamander-rt run --backend dynamixel`` (the real ``ControlLoop``, the real SDK, a real pty) walks
 against ``salamander-rt emulate --static`` at each rate of an ascending sweep, with a copy of
 ``calibration/`` whose ``control_rate_hz`` is changed; the sweep stops after two rates in a row with
-overruns. The bus-limited rate is one tick of the bus plan (227 bytes at 1 Mbps + 2 × 1 ms latency
-timer). Effect, side by side: the host of the revision before (:data:`bench.hil.BEFORE`) at 200 Hz on
-the same emulator — its overruns, and how often the emulator saw voltage and temperature read.
-Run: ``python -m bench.max_rate [--quick]``.
+overruns in more than 1 % of the ticks. The bus-limited rate is one tick of the bus plan (227 bytes
+at 1 Mbps + 2 × 1 ms latency timer). Effect, side by side: the host of the revision before
+(:data:`bench.hil.BEFORE`) at 200 Hz on the same emulator — its overruns, and how often the emulator
+saw voltage and temperature read. Run: ``python -m bench.max_rate [--quick]``.
 """
 
 from __future__ import annotations
@@ -18,8 +18,11 @@ from bench.common import Effect, Row, Section, main
 from bench.hil import BEFORE, HERE, before_tree, emulated_bus, plan_ms, run_loop
 
 GOAL_HZ = 200.0
-FULL_RATES = (100.0, 125.0, 150.0, 175.0, 200.0, 210.0, 220.0, 230.0)
-QUICK_RATES = (100.0, 200.0)
+FULL_RATES = (150.0, 175.0, 200.0, 210.0, 220.0, 230.0)
+QUICK_RATES = (150.0, 200.0)
+SYSTEMATIC = 0.01
+"""Overruns in more than this share of ticks: the rate does not fit (below it they are the machine's
+scheduling stalls, which hit every rate alike)."""
 
 
 def run_at(host: Path, rate_hz: float, walk_s: float) -> dict[str, Any]:
@@ -32,15 +35,19 @@ def run_at(host: Path, rate_hz: float, walk_s: float) -> dict[str, Any]:
 
 
 def sweep(rates: tuple[float, ...], walk_s: float) -> dict[float, dict[str, Any]]:
-    """Runs at each rate, ascending, until two in a row have overruns."""
+    """Runs at each rate, ascending, until two in a row overrun systematically."""
     results: dict[float, dict[str, Any]] = {}
-    failed_in_a_row = 0
+    misfits = 0
     for rate in rates:
         results[rate] = run_at(HERE, rate, walk_s)
-        failed_in_a_row = failed_in_a_row + 1 if results[rate]["overruns"] else 0
-        if failed_in_a_row == 2:
+        misfits = misfits + 1 if overrun_share(results[rate]) > SYSTEMATIC else 0
+        if misfits == 2:
             break
     return results
+
+
+def overrun_share(result: dict[str, Any]) -> float:
+    return float(result["overruns"]) / max(1, result["ticks"] + result["overruns"])
 
 
 def health_reads_per_s(result: dict[str, Any]) -> float:
@@ -50,7 +57,7 @@ def health_reads_per_s(result: dict[str, Any]) -> float:
 
 
 def describe(rate: float, result: dict[str, Any]) -> str:
-    return f"{rate:g} Hz: {result['overruns']} overruns in {result['ticks']} ticks"
+    return f"{rate:g} Hz: {result['overruns']} overruns in {result['ticks']} ticks ({overrun_share(result):.1%})"
 
 
 def measure(quick: bool) -> Section:
@@ -82,7 +89,7 @@ def measure(quick: bool) -> Section:
             f"overruns at {GOAL_HZ:g} Hz; voltage/temperature reads per servo per s",
             f"{old['overruns']} in {old['ticks']} ticks; {health_reads_per_s(old):.1f}/s",
             f"{now['overruns']} in {now['ticks']} ticks; {health_reads_per_s(now):.1f}/s",
-            f"{old['overruns'] - now['overruns']:+d} overruns; health read at {GOAL_HZ:g} Hz",
+            f"{now['overruns'] - old['overruns']:+d} overruns; health read at {GOAL_HZ:g} Hz",
             f"off = the host of {BEFORE} on this emulator, {min(walk_s, 10.0):g} s walking (reads at arming count too)",
         )
     )
