@@ -18,7 +18,7 @@ from bench.common import Effect, Row, Section, main
 from bench.hil import BEFORE, HERE, before_tree, emulated_bus, plan_ms, run_loop
 
 GOAL_HZ = 200.0
-FULL_RATES = (150.0, 175.0, 200.0, 210.0, 220.0, 230.0)
+FULL_RATES = (100.0, 125.0, 150.0, 175.0, 200.0, 210.0, 220.0, 230.0)
 QUICK_RATES = (150.0, 200.0)
 SYSTEMATIC = 0.01
 """Overruns in more than this share of ticks: the rate does not fit (below it they are the machine's
@@ -66,7 +66,7 @@ def measure(quick: bool) -> Section:
     section = Section("HIL maximum control rate")
     results = sweep(rates, walk_s)
     with before_tree() as before:
-        old = run_at(before, GOAL_HZ, min(walk_s, 10.0))
+        old = run_at(before, GOAL_HZ, walk_s)
     clean = [rate for rate, result in results.items() if result["overruns"] == 0 and result["exit_code"] == 0]
     best = max(clean, default=0.0)
     limit_hz = 1000.0 / plan_ms()
@@ -82,15 +82,15 @@ def measure(quick: bool) -> Section:
             f"{walk_s:g} s walking per rate; {sweep_text}",
         )
     )
-    now = results.get(GOAL_HZ) or run_at(HERE, GOAL_HZ, min(walk_s, 10.0))
+    now = results.get(GOAL_HZ) or run_at(HERE, GOAL_HZ, walk_s)
     section.effects.append(
         Effect(
             "HIL-rate changes (emulator timing, host path, health fold)",
             f"overruns at {GOAL_HZ:g} Hz; voltage/temperature reads per servo per s",
-            f"{old['overruns']} in {old['ticks']} ticks; {health_reads_per_s(old):.1f}/s",
-            f"{now['overruns']} in {now['ticks']} ticks; {health_reads_per_s(now):.1f}/s",
-            f"{now['overruns'] - old['overruns']:+d} overruns; health read at {GOAL_HZ:g} Hz",
-            f"off = the host of {BEFORE} on this emulator, {min(walk_s, 10.0):g} s walking (reads at arming count too)",
+            f"{overrun_share(old):.1%} of ticks overrun; {health_reads_per_s(old):.1f}/s",
+            f"{overrun_share(now):.1%} of ticks overrun; {health_reads_per_s(now):.1f}/s",
+            f"{(overrun_share(now) - overrun_share(old)) * 100:+.1f} points; health read at {GOAL_HZ:g} Hz",
+            f"off = the host of {BEFORE} on this emulator, {walk_s:g} s walking each (reads at arming count too)",
         )
     )
     section.notes.append(
