@@ -17,7 +17,16 @@ from typing import Any
 import numpy as np
 
 from bench.common import Effect, Row, Section, main
-from bench.hil import BEFORE, HEALTH_EXTRA_BYTES, HERE, before_tree, emulated_bus, plan_ms, tick_times
+from bench.hil import (
+    BEFORE,
+    HEALTH_EXTRA_BYTES,
+    HERE,
+    before_tree,
+    emulated_bus,
+    low_wakeup_latency,
+    plan_ms,
+    tick_times,
+)
 
 GOAL_RATIO = 1.2
 
@@ -40,7 +49,12 @@ def p50_ms(results: list[dict[str, Any]]) -> float:
 
 
 def measure(quick: bool) -> Section:
-    ticks, rounds = (300, 1) if quick else (600, 2)
+    with low_wakeup_latency():
+        return _measure(quick)
+
+
+def _measure(quick: bool) -> Section:
+    ticks, rounds = (300, 1) if quick else (800, 1)
     section = Section("HIL bus time per tick")
     plain_plan, health_plan = plan_ms(), plan_ms(HEALTH_EXTRA_BYTES)
     now: list[dict[str, Any]] = []

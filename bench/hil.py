@@ -6,7 +6,7 @@ Every measurement runs in subprocesses whose ``PYTHONPATH`` is a source tree: th
 side by side in one bench run, on the same machine load. The emulator runs with ``--static`` (servos
 that hold what they are told: the twin's physics would only take CPU from the host on a 2-core
 machine; the wire-time model is the same) at SCHED_FIFO, the loop at a lower SCHED_FIFO priority, as
-in ``tests/test_hil.py``.
+in ``tests/test_hil.py``, with the CPU wake-up latency held at 0 (:func:`low_wakeup_latency`).
 """
 
 from __future__ import annotations
@@ -46,6 +46,26 @@ EMULATOR_PRIORITY, LOOP_PRIORITY = "20", "10"
 def plan_ms(extra_bytes: int = 0) -> float:
     """The bus plan's time per tick: wire time plus one latency-timer wait per read transaction."""
     return (BUS_PLAN_BYTES + extra_bytes) * 10 / BAUD * 1000 + READ_TRANSACTIONS * LATENCY_MS
+
+
+@contextmanager
+def low_wakeup_latency() -> Iterator[None]:
+    """The CPU wake-up latency request a control host runs with (README: ``cpu_wakeup_latency_us = 0``),
+    held by the bench process. PM QoS is system-wide, so the emulator, the pty's kernel workers and the
+    loop under test (of either tree) all run with it; where it is not permitted, a warning."""
+    from salamander_rt.realtime import limit_cpu_wakeup_latency, release_cpu_wakeup_latency
+
+    limit_cpu_wakeup_latency(0)
+    try:
+        yield
+    finally:
+        release_cpu_wakeup_latency()
+
+
+def steal_ms() -> float:
+    """CPU time the hypervisor took from this VM so far, all CPUs (``/proc/stat``), in ms."""
+    fields = Path("/proc/stat").read_text().splitlines()[0].split()
+    return float(fields[8]) * 1000.0 / os.sysconf("SC_CLK_TCK") if len(fields) > 8 else 0.0
 
 
 @contextmanager
@@ -91,17 +111,18 @@ def emulated_bus(tree: Path, *args: str) -> Iterator[EmulatorRun]:
     with tempfile.TemporaryDirectory() as tmp, ExitStack() as stack:
         run, journal = EmulatorRun(Path(tmp) / "u2d2"), Path(tmp) / "journal.json"
         with pythonpath(tree):
-            flags = ["--static", "--realtime-priority", EMULATOR_PRIORITY, "--journal", str(journal), *args]
+            flags = ["--static", "--realtime-priority", EMULATOR_PRIORITY, "--journal", str(journal)]
+            flags += ["--config", str(tree / "calibration"), *args]  # each tree reads its own robot.toml
             stack.enter_context(emulator(run.link, *flags))
         yield run
         stack.close()
         run.journal.update(json.loads(journal.read_text()))
 
 
-def calibration_at(rate_hz: float, folder: Path) -> Path:
-    """A copy of ``calibration/`` in ``folder`` with ``control_rate_hz`` set to ``rate_hz``."""
+def calibration_at(rate_hz: float, folder: Path, tree: Path = HERE) -> Path:
+    """A copy of ``tree``'s ``calibration/`` in ``folder`` with ``control_rate_hz`` set to ``rate_hz``."""
     target = folder / f"calibration-{rate_hz:g}hz"
-    shutil.copytree(HERE / "calibration", target)
+    shutil.copytree(tree / "calibration", target)
     robot = target / "robot.toml"
     text, n = re.subn(r"(?m)^control_rate_hz = .*$", f"control_rate_hz = {rate_hz:.1f}", robot.read_text())
     assert n == 1, "robot.toml has no control_rate_hz line"
@@ -114,7 +135,7 @@ def run_loop(tree: Path, link: Path, rate_hz: float, walk_s: float) -> dict[str,
     its ``--json`` result (ticks, overruns, timing, backend counters)."""
     with tempfile.TemporaryDirectory() as tmp, pythonpath(tree):
         out = Path(tmp) / "run.json"
-        config = calibration_at(rate_hz, Path(tmp))
+        config = calibration_at(rate_hz, Path(tmp), tree)
         args = ["--config", str(config), "--duration", str(walk_s), "--json", str(out), "--no-log"]
         args += ["--backend", "dynamixel", "--port", str(link), "--realtime-priority", LOOP_PRIORITY]
         done = subprocess.run([CLI, "run", *args], capture_output=True, text=True, timeout=walk_s + 60, cwd=tree)

@@ -6,7 +6,7 @@ through the pty emulator with physics and its NatNet mocap stream (so the log ha
 the kinematic tree and the 3D view), with the policy spine and the recommended real-time options:
 SCHED_FIFO 20 for the control thread and CPU wake-up latency 0. Attached: ``--log`` (MCAP writer
 thread) and ``--rerun save:`` (the live-view process). Nothing attached: ``--no-log``, no view. The
-figures are the run's own timing summary (``--json``). Full: 10 min attached, 1 min bare; quick: 10 s
+figures are the run's own timing summary (``--json``). Full: 10 min attached, 30 s bare; quick: 10 s
 each. Run: ``python -m bench.hil_lateness [--quick]``.
 """
 
@@ -52,7 +52,7 @@ def hil_run(folder: Path, seconds: float, attached: bool) -> dict[str, Any]:
 
 def measure(quick: bool, attached_s: float | None = None) -> Section:
     attached_s = attached_s or (10.0 if quick else 600.0)
-    bare_s = 10.0 if quick else 60.0
+    bare_s = 10.0 if quick else 30.0
     with tempfile.TemporaryDirectory() as tmp:
         bare = hil_run(Path(tmp), bare_s, attached=False)
         on = hil_run(Path(tmp), attached_s, attached=True)

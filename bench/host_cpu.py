@@ -16,7 +16,7 @@ import statistics
 from pathlib import Path
 
 from bench.common import Effect, Row, Section, main
-from bench.hil import BEFORE, HERE, before_tree, emulated_bus, tick_times
+from bench.hil import BEFORE, HERE, before_tree, emulated_bus, low_wakeup_latency, tick_times
 
 RATE_HZ = 100.0
 GOAL_RATIO = 0.5
@@ -42,7 +42,12 @@ def cpu_per_tick_us(host: Path, ticks: int, port_class: str = "") -> float:
 
 
 def measure(quick: bool) -> Section:
-    ticks, rounds = (200, 1) if quick else (400, 2)
+    with low_wakeup_latency():
+        return _measure(quick)
+
+
+def _measure(quick: bool) -> Section:
+    ticks, rounds = (200, 1) if quick else (500, 1)
     section = Section("HIL host CPU per tick")
     ours, stock, old = [], [], []
     with before_tree() as before:

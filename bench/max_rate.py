@@ -15,11 +15,11 @@ from pathlib import Path
 from typing import Any
 
 from bench.common import Effect, Row, Section, main
-from bench.hil import BEFORE, HERE, before_tree, emulated_bus, plan_ms, run_loop
+from bench.hil import BEFORE, HERE, before_tree, emulated_bus, low_wakeup_latency, plan_ms, run_loop, steal_ms
 
 GOAL_HZ = 200.0
-FULL_RATES = (100.0, 125.0, 150.0, 175.0, 200.0, 210.0, 220.0, 230.0)
-QUICK_RATES = (150.0, 200.0)
+FULL_RATES = (150.0, 175.0, 200.0, 215.0, 230.0)
+QUICK_RATES = (200.0,)
 SYSTEMATIC = 0.01
 """Overruns in more than this share of ticks: the rate does not fit (below it they are the machine's
 scheduling stalls, which hit every rate alike)."""
@@ -29,7 +29,9 @@ def run_at(host: Path, rate_hz: float, walk_s: float) -> dict[str, Any]:
     """One run of ``host``'s loop at ``rate_hz`` against this tree's emulator (it counts the reads that
     covered Present Temperature, whichever host asked); the run's result with the emulator journal."""
     with emulated_bus(HERE) as bus:
+        stolen = steal_ms()
         result = run_loop(host, bus.link, rate_hz, walk_s)
+        result["steal_ms"] = steal_ms() - stolen
     result["journal"] = bus.journal
     return result
 
@@ -47,21 +49,34 @@ def sweep(rates: tuple[float, ...], walk_s: float) -> dict[float, dict[str, Any]
 
 
 def overrun_share(result: dict[str, Any]) -> float:
-    return float(result["overruns"]) / max(1, result["ticks"] + result["overruns"])
+    return float(result["overruns"]) / max(1, int(result["ticks"]) + int(result["overruns"]))
 
 
 def health_reads_per_s(result: dict[str, Any]) -> float:
     """How often each servo's voltage and temperature were read, per second of the run (mean over servos)."""
     servos = result["journal"]["servos"]
-    return sum(s["temperature_reads"] for s in servos) / len(servos) / result["wall_time_s"]
+    return float(sum(s["temperature_reads"] for s in servos)) / len(servos) / float(result["wall_time_s"])
+
+
+def tail_rate(results: dict[float, dict[str, Any]]) -> str:
+    """The rate whose period the p99.9 tick of the fastest run still fits (what one stall in 1000 allows)."""
+    rate, result = max(results.items())
+    p999_ms = float(result["compute_p999_us"]) / 1000.0
+    return f"p99.9 tick at {rate:g} Hz {p999_ms:.2f} ms, so {1000.0 / p999_ms:.0f} Hz fits 999 ticks in 1000"
 
 
 def describe(rate: float, result: dict[str, Any]) -> str:
-    return f"{rate:g} Hz: {result['overruns']} overruns in {result['ticks']} ticks ({overrun_share(result):.1%})"
+    overruns = f"{result['overruns']} overruns in {result['ticks']} ticks ({overrun_share(result):.1%})"
+    return f"{rate:g} Hz: {overruns}, VM steal {result['steal_ms']:.0f} ms"
 
 
 def measure(quick: bool) -> Section:
-    walk_s = 3.0 if quick else 20.0
+    with low_wakeup_latency():
+        return _measure(quick)
+
+
+def _measure(quick: bool) -> Section:
+    walk_s = 3.0 if quick else 15.0
     rates = QUICK_RATES if quick else FULL_RATES
     section = Section("HIL maximum control rate")
     results = sweep(rates, walk_s)
@@ -73,13 +88,13 @@ def measure(quick: bool) -> Section:
     sweep_text = "; ".join(describe(rate, result) for rate, result in results.items())
     section.rows.append(
         Row(
-            "highest rate with zero overruns in HIL",
+            "highest control rate with zero overruns in HIL",
             f"{best:g} Hz" if best else "none of the sweep",
             f"{limit_hz:.0f} Hz bus-limited",
             f"{best / limit_hz:.2f}",
             f">= {GOAL_HZ:g} Hz",
             best >= GOAL_HZ,
-            f"{walk_s:g} s walking per rate; {sweep_text}",
+            f"{walk_s:g} s walking per rate; {sweep_text}; {tail_rate(results)}",
         )
     )
     now = results.get(GOAL_HZ) or run_at(HERE, GOAL_HZ, walk_s)
