@@ -12,6 +12,8 @@ Run: ``python -m bench.daemon_memory [--quick]``.
 from __future__ import annotations
 
 import json
+import re
+import shutil
 import subprocess
 import tempfile
 import threading
@@ -24,11 +26,14 @@ import numpy as np
 from bench.common import CLI, Row, Section, main
 
 GOAL_RSS_MB, GOAL_GROWTH_MB = 300.0, 5.0
+REPO = Path(__file__).resolve().parents[1]
 WARM_UP_S = 60.0
 SAMPLE_EVERY_S = 2.0
-DAEMON_PRIORITY = "10"
-"""SCHED_FIFO, below the HIL loop it runs beside (20): it keeps walking on a busy machine (no overrun
-trip) without taking time from the loop being measured."""
+NICE = "10"
+"""The daemon runs at normal scheduling, niced, so it takes no time the HIL loop beside it needs. (At
+SCHED_FIFO, even below the loop, it pre-empted the pty's kernel workers the loop waits on: the HIL run
+beside it overran.) Its overrun trip is set to ``warn`` in a calibration copy, so a late tick on the
+busy machine does not stop the walk this measures."""
 
 
 def rss_mb(pid: int) -> float:
@@ -50,13 +55,26 @@ def tree_rss_mb(pid: int) -> float:
     return rss_mb(pid) + sum(tree_rss_mb(child) for child in children(pid))
 
 
+def warn_on_overruns(folder: Path) -> Path:
+    """A copy of ``calibration/`` in ``folder`` whose overrun streak only warns."""
+    target = folder / "calibration"
+    shutil.copytree(REPO / "calibration", target)
+    robot = target / "robot.toml"
+    text, n = re.subn(r'(?m)^overrun_reaction = ".*"', 'overrun_reaction = "warn"', robot.read_text())
+    if n != 1:
+        raise RuntimeError("robot.toml has no overrun_reaction line")
+    robot.write_text(text)
+    return target
+
+
 class WalkingDaemon:
     """``salamander-rt daemon --backend sim --spine policy --autostart`` told to walk; RSS sampled."""
 
     def __init__(self, folder: Path) -> None:
         self.socket = folder / "control.sock"
-        cmd = [CLI, "daemon", "--backend", "sim", "--spine", "policy", "--autostart", "--socket", str(self.socket)]
-        cmd += ["--realtime-priority", DAEMON_PRIORITY]
+        config = warn_on_overruns(folder)
+        cmd = ["nice", "-n", NICE, CLI, "daemon", "--backend", "sim", "--spine", "policy", "--autostart"]
+        cmd += ["--socket", str(self.socket), "--config", str(config)]
         self.process = subprocess.Popen(
             [*cmd, "--log", str(folder / "logs")], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
         )

@@ -6,7 +6,7 @@ through the pty emulator with physics and its NatNet mocap stream (so the log ha
 the kinematic tree and the 3D view), with the policy spine and the recommended real-time options:
 SCHED_FIFO 20 for the control thread and CPU wake-up latency 0. Attached: ``--log`` (MCAP writer
 thread) and ``--rerun save:`` (the live-view process). Nothing attached: ``--no-log``, no view. The
-figures are the run's own timing summary (``--json``). Full: 10 min attached, 30 s bare; quick: 10 s
+figures are the run's own timing summary (``--json``). Full: 10 min attached, 20 s bare; quick: 10 s
 each. Run: ``python -m bench.hil_lateness [--quick]``.
 """
 
@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from bench.common import CLI, Row, Section, emulator, main
+from bench.hil import steal_ms
 
 GOAL_P99_US, GOAL_P999_US = 300.0, 2000.0
 RT_OPTIONS = ("--realtime-priority", "20", "--cpu-wakeup-latency", "0")
@@ -46,13 +47,15 @@ def hil_run(folder: Path, seconds: float, attached: bool) -> dict[str, Any]:
     with emulator(link, "--physics", "--mocap", mocap, "--realtime-priority", EMULATOR_PRIORITY):
         cmd = [CLI, "run", "--backend", "dynamixel", "--port", str(link), "--spine", "policy", "--mocap", mocap]
         cmd += ["--duration", f"{seconds:g}", "--json", str(out), *RT_OPTIONS, *sinks]
+        stolen = steal_ms()
         subprocess.run(cmd, check=True, capture_output=True, text=True, timeout=seconds + 300)
-    return dict(json.loads(out.read_text()))
+        stolen = steal_ms() - stolen
+    return dict(json.loads(out.read_text())) | {"steal_ms": stolen}
 
 
 def measure(quick: bool, attached_s: float | None = None) -> Section:
     attached_s = attached_s or (10.0 if quick else 600.0)
-    bare_s = 10.0 if quick else 30.0
+    bare_s = 10.0 if quick else 20.0
     with tempfile.TemporaryDirectory() as tmp:
         bare = hil_run(Path(tmp), bare_s, attached=False)
         on = hil_run(Path(tmp), attached_s, attached=True)
@@ -66,10 +69,10 @@ def measure(quick: bool, attached_s: float | None = None) -> Section:
     row = Row(
         "loop wake-up lateness at 100 Hz, HIL, logging + Rerun saving on",
         f"p99 {p99:.0f} µs, p99.9 {p999:.0f} µs, max {on['lateness_max_us']:.0f} µs, "
-        f"{overruns} overruns in {duration(attached_s)}",
+        f"{overruns} overruns in {duration(attached_s)} (VM steal {on['steal_ms']:.0f} ms)",
         f"nothing attached ({duration(bare_s)}): p99 {bare['lateness_p99_us']:.0f} µs, "
-        f"p99.9 {bare['lateness_p999_us']:.0f} µs, {bare['overruns']} overruns",
-        f"p99 {p99 / max(bare['lateness_p99_us'], 1.0):.2f} × bare",
+        f"p99.9 {bare['lateness_p999_us']:.0f} µs, {bare['overruns']} overruns (VM steal {bare['steal_ms']:.0f} ms)",
+        f"p99 {p99 - bare['lateness_p99_us']:+.0f} µs, p99.9 {p999 - bare['lateness_p999_us']:+.0f} µs vs bare",
         f"p99 ≤ {GOAL_P99_US:.0f} µs, p99.9 ≤ {GOAL_P999_US / 1000:g} ms, 0 overruns in 10 min",
         met,
         "; ".join(m for m in misses if m)

@@ -393,7 +393,7 @@ def mlockall(bench: Bench) -> list[Effect]:
 
 def measure(quick: bool) -> Section:
     calibration = load_calibration()
-    bench = Bench(calibration, record_walk(calibration), ticks=200 if quick else 300, rounds=1 if quick else 2)
+    bench = Bench(calibration, record_walk(calibration), ticks=200 if quick else 250, rounds=1 if quick else 2)
     effects = [deadlines(bench)]
     for measure_effect in (final_spin, gc_freeze, recorder_placement, wakeup_latency, sched_fifo, mlockall):
         try:

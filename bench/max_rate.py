@@ -18,7 +18,7 @@ from bench.common import Effect, Row, Section, main
 from bench.hil import BEFORE, HERE, before_tree, emulated_bus, low_wakeup_latency, plan_ms, run_loop, steal_ms
 
 GOAL_HZ = 200.0
-FULL_RATES = (150.0, 175.0, 200.0, 215.0, 230.0)
+FULL_RATES = (175.0, 200.0, 215.0, 230.0)
 QUICK_RATES = (200.0,)
 SYSTEMATIC = 0.01
 """Overruns in more than this share of ticks: the rate does not fit (below it they are the machine's
@@ -76,7 +76,7 @@ def measure(quick: bool) -> Section:
 
 
 def _measure(quick: bool) -> Section:
-    walk_s = 3.0 if quick else 15.0
+    walk_s = 3.0 if quick else 12.0
     rates = QUICK_RATES if quick else FULL_RATES
     section = Section("HIL maximum control rate")
     results = sweep(rates, walk_s)

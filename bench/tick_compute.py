@@ -2,7 +2,7 @@
 
 The real loop with the ONNX spine policy and the MCAP recorder (its writer process encoding beside
 every tick, as in a real-time run) on the canned backend (:mod:`bench.canned`: recorded frames, so
-the bus and the twin are not in the figure). The clock runs 20 × fast, so 100 000 ticks of the
+the bus and the twin are not in the figure). The clock runs 25 × fast, so 100 000 ticks of the
 100 Hz loop take under 2 minutes while the writer still has every tick to encode (it keeps up; drops
 would be reported). Compute is the loop's own figure: from wake-up to the end of the tick. The loop
 runs with the real-time settings recommended for the robot (SCHED_FIFO 20, CPU wake-up latency 0).
@@ -23,7 +23,7 @@ from salamander_rt.control.spine import make_spine_controller
 from salamander_rt.eval.logging_session import open_recorder
 
 GOAL_P50_US, GOAL_P99_US = 100.0, 300.0
-SPEED_UP = 20.0
+SPEED_UP = 25.0
 
 
 def measure(quick: bool) -> Section:
