@@ -75,7 +75,8 @@ def measure(quick: bool, attached_s: float | None = None) -> Section:
         f"p99 {p99 - bare['lateness_p99_us']:+.0f} µs, p99.9 {p999 - bare['lateness_p999_us']:+.0f} µs vs bare",
         f"p99 ≤ {GOAL_P99_US:.0f} µs, p99.9 ≤ {GOAL_P999_US / 1000:g} ms, 0 overruns in 10 min",
         met,
-        "; ".join(m for m in misses if m)
+        "; ".join(m for m in misses if m) + f"; the hypervisor took {on['steal_ms']:.0f} ms of CPU time "
+        "(VM steal) during the run, in pauses the loop cannot schedule around"
         if not met
         else f"tick compute p50 {on['compute_p50_us']:.0f} µs (bus included), p99 {on['compute_p99_us']:.0f} µs",
     )
