@@ -1,7 +1,7 @@
 """CDR (little-endian, XCDR1) encoding of the ROS 2 messages we log, written for speed.
 
 mcap-ros2-support's generic encoder costs ~140 µs for one 14-frame ``/tf`` message here, which kept
-the writer under its 20 × goal (``bench/logging_cost.py``); these encoders do the same job with
+the writer under its 20 × goal (``bench/mcap_writer.py``); these encoders do the same job with
 ``struct``. Rules: a 4-byte encapsulation header (``00 01 00 00``); each primitive aligned to its
 size from the start of the payload; strings as uint32 length (with the NUL) + bytes + NUL;
 sequences as uint32 count + elements. The tests decode every message with mcap-ros2-support's

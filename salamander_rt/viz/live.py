@@ -5,7 +5,8 @@ a bounded ``multiprocessing`` queue; a viewer *process* batches the rows (every 
 time, or ``max_batch`` ticks) and sends each batch through the same view builder as replay. A thread
 was tried first: its ~10 ms of Python per 0.15 s batch (some 50 ``send_columns`` calls) holds the
 GIL, and one 2 × 10 s measurement showed the loop's p99 wake-up lateness going from 0.6 to 2.6 ms
-(``bench/live_view_cost.py``). With the process, p99 is within the (large) noise of the no-view runs.
+(measured with the bench of the time). With the process, the HIL lateness benchmark
+(``bench/hil_lateness.py``) finds no difference beyond its noise between logging + view and nothing attached.
 
 ``put`` and ``event`` never block (unless ``lossless``, for lock-step runs whose clock is simulated,
 as the recorder does): when the queue is full the record is dropped and counted; the count is logged
