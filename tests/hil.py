@@ -79,3 +79,19 @@ class EmulatorProcess:
 
 def run_cli(*args: str, timeout_s: float = 120.0) -> subprocess.CompletedProcess[str]:
     return subprocess.run([CLI, *args], capture_output=True, text=True, timeout=timeout_s)
+
+
+def start_walking_run(log_dir: Path, walk_first_s: float) -> subprocess.Popen[str]:
+    """``salamander-rt run --realtime`` (30 s, logging to ``log_dir``) in a session of its own, returned
+    ``walk_first_s`` after it started walking (kill its process group to take the writer with it)."""
+    proc = subprocess.Popen(
+        [CLI, "run", "--realtime", "--duration", "30", "--log", str(log_dir)],
+        stdout=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    assert proc.stdout is not None
+    while "walking" not in proc.stdout.readline():
+        pass
+    time.sleep(walk_first_s)
+    return proc

@@ -17,7 +17,7 @@ from mcap.reader import NonSeekingReader, make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 from salamander_rt.record.inspect import inspect_log
-from tests.hil import CLI, run_cli
+from tests.hil import run_cli, start_walking_run
 
 RERUN = str(Path(sys.executable).with_name("rerun"))
 
@@ -116,16 +116,7 @@ def test_log_info_on_a_finished_file(sim_log: Path) -> None:
 
 def test_power_cut_loses_at_most_a_second_and_a_half(tmp_path: Path) -> None:
     """SIGKILL to the whole process group, the writer process too: an unfinished file, read back."""
-    proc = subprocess.Popen(
-        [CLI, "run", "--realtime", "--duration", "30", "--log", str(tmp_path)],
-        stdout=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
-    assert proc.stdout is not None
-    while "walking" not in proc.stdout.readline():
-        pass
-    time.sleep(5.0)
+    proc = start_walking_run(tmp_path, walk_first_s=5.0)
     killed_ns = time.time_ns()
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()

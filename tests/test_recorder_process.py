@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import os
 import signal
-import subprocess
 import time
 from collections import Counter
 from pathlib import Path
@@ -25,7 +24,7 @@ from salamander_rt.eval.walk import run_walk
 from salamander_rt.record.inspect import inspect_log
 from salamander_rt.record.tick import TickRecord
 from salamander_rt.record.tickrow import decode, encode, pack, unpack
-from tests.hil import CLI
+from tests.hil import start_walking_run
 
 
 @pytest.fixture(scope="module")
@@ -111,22 +110,8 @@ def test_a_log_that_cannot_be_written_is_an_error_at_start(tmp_path: Path) -> No
         open_recorder(blocker / "run.mcap", load_calibration(), "sim", "off", 0.0, {}, process=True)
 
 
-def start_realtime_run(tmp_path: Path) -> subprocess.Popen[str]:
-    proc = subprocess.Popen(
-        [CLI, "run", "--realtime", "--duration", "30", "--log", str(tmp_path)],
-        stdout=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
-    assert proc.stdout is not None
-    while "walking" not in proc.stdout.readline():
-        pass
-    time.sleep(4.0)
-    return proc
-
-
 def test_kill_9_of_the_control_process_still_gives_a_finished_log(tmp_path: Path) -> None:
-    proc = start_realtime_run(tmp_path)
+    proc = start_walking_run(tmp_path, walk_first_s=4.0)
     killed_ns = time.time_ns()
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
