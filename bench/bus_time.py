@@ -23,10 +23,10 @@ from bench.hil import (
     HERE,
     before_tree,
     emulated_bus,
-    low_wakeup_latency,
     plan_ms,
     tick_times,
 )
+from salamander_rt.realtime import cpu_wakeup_latency_limited
 
 GOAL_RATIO = 1.2
 
@@ -49,7 +49,7 @@ def p50_ms(results: list[dict[str, Any]]) -> float:
 
 
 def measure(quick: bool) -> Section:
-    with low_wakeup_latency():
+    with cpu_wakeup_latency_limited(0):  # the recommended host setting; PM QoS is system-wide
         return _measure(quick)
 
 

@@ -10,7 +10,6 @@ robot) and costs next to nothing itself. The loop is driven the way the daemon d
 from __future__ import annotations
 
 import contextlib
-import os
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -22,7 +21,7 @@ from salamander_rt.config import Calibration
 from salamander_rt.control.spine import SpineController, make_spine_controller
 from salamander_rt.eval.walk import run_walk
 from salamander_rt.mocap.base import MocapPose, MocapSource
-from salamander_rt.realtime import limit_cpu_wakeup_latency, release_cpu_wakeup_latency, use_realtime_priority
+from salamander_rt.realtime import cpu_wakeup_latency_limited, use_normal_scheduling, use_realtime_priority
 from salamander_rt.record.tick import TickRecord
 from salamander_rt.runtime.clock import Clock, MonotonicClock
 from salamander_rt.runtime.loop import ControlLoop
@@ -127,15 +126,14 @@ def recommended_realtime() -> Iterator[str]:
     """The calling thread at SCHED_FIFO 20 and the CPU wake-up latency at 0 (what README recommends for a
     control host) while the block runs; yields what could be applied (a warning where not permitted)."""
     fifo = use_realtime_priority(20, "bench loop")
-    qos = limit_cpu_wakeup_latency(0)
     try:
-        yield ", ".join(
-            [
-                "SCHED_FIFO 20" if fifo else "normal scheduling (SCHED_FIFO not permitted)",
-                "CPU wake-up latency 0" if qos else "CPU idle states as they are (PM QoS not permitted)",
-            ]
-        )
+        with cpu_wakeup_latency_limited(0) as qos:
+            yield ", ".join(
+                [
+                    "SCHED_FIFO 20" if fifo else "normal scheduling (SCHED_FIFO not permitted)",
+                    "CPU wake-up latency 0" if qos else "CPU idle states as they are (PM QoS not permitted)",
+                ]
+            )
     finally:
-        release_cpu_wakeup_latency()
         if fifo:
-            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+            use_normal_scheduling()

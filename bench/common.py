@@ -10,6 +10,8 @@ are then rougher, never different in kind.
 
 from __future__ import annotations
 
+import re
+import shutil
 import statistics
 import subprocess
 import sys
@@ -23,6 +25,8 @@ import numpy as np
 
 CLI = str(Path(sys.executable).with_name("salamander-rt"))
 """The installed ``salamander-rt`` next to the interpreter running the bench."""
+REPO = Path(__file__).resolve().parents[1]
+"""This checkout (the tree the bench itself runs from)."""
 
 
 @dataclass(frozen=True)
@@ -71,6 +75,18 @@ def percentiles_us(samples_s: Sequence[float] | np.ndarray, qs: Sequence[float] 
 
 def median(values: Sequence[float]) -> float:
     return float(statistics.median(values))
+
+
+def edited_calibration(target: Path, key: str, value: str, tree: Path = REPO) -> Path:
+    """A copy of ``tree``'s ``calibration/`` at ``target`` whose robot.toml line ``key = …`` reads
+    ``key = value`` (``value`` as TOML text); a robot.toml without that line is an error."""
+    shutil.copytree(tree / "calibration", target)
+    robot = target / "robot.toml"
+    text, n = re.subn(rf"(?m)^{re.escape(key)} = .*$", f"{key} = {value}", robot.read_text())
+    if n != 1:
+        raise RuntimeError(f"{robot} has no {key} line")
+    robot.write_text(text)
+    return target
 
 
 @contextmanager

@@ -12,8 +12,6 @@ Run: ``python -m bench.daemon_memory [--quick]``.
 from __future__ import annotations
 
 import json
-import re
-import shutil
 import subprocess
 import tempfile
 import threading
@@ -23,10 +21,9 @@ from types import TracebackType
 
 import numpy as np
 
-from bench.common import CLI, Row, Section, main
+from bench.common import CLI, Row, Section, edited_calibration, main
 
 GOAL_RSS_MB, GOAL_GROWTH_MB = 300.0, 5.0
-REPO = Path(__file__).resolve().parents[1]
 WARM_UP_S = 60.0
 SAMPLE_EVERY_S = 2.0
 NICE = "10"
@@ -57,14 +54,7 @@ def tree_rss_mb(pid: int) -> float:
 
 def warn_on_overruns(folder: Path) -> Path:
     """A copy of ``calibration/`` in ``folder`` whose overrun streak only warns."""
-    target = folder / "calibration"
-    shutil.copytree(REPO / "calibration", target)
-    robot = target / "robot.toml"
-    text, n = re.subn(r'(?m)^overrun_reaction = ".*"', 'overrun_reaction = "warn"', robot.read_text())
-    if n != 1:
-        raise RuntimeError("robot.toml has no overrun_reaction line")
-    robot.write_text(text)
-    return target
+    return edited_calibration(folder / "calibration", "overrun_reaction", '"warn"')
 
 
 class WalkingDaemon:

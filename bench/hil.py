@@ -6,14 +6,13 @@ Every measurement runs in subprocesses whose ``PYTHONPATH`` is a source tree: th
 side by side in one bench run, on the same machine load. The emulator runs with ``--static`` (servos
 that hold what they are told: the twin's physics would only take CPU from the host on a 2-core
 machine; the wire-time model is the same) at SCHED_FIFO, the loop at a lower SCHED_FIFO priority, as
-in ``tests/test_hil.py``, with the CPU wake-up latency held at 0 (:func:`low_wakeup_latency`).
+in ``tests/test_hil.py``; the benchmarks hold the CPU wake-up latency at 0 while they run.
 """
 
 from __future__ import annotations
 
 import json
 import os
-import re
 import shutil
 import subprocess
 import sys
@@ -24,10 +23,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from bench.common import CLI, emulator
+from bench.common import CLI, REPO, edited_calibration, emulator
 
-HERE = Path(__file__).resolve().parents[1]
-"""This checkout (the tree the bench itself runs from)."""
+HERE = REPO
 
 BEFORE = "9e3b034"
 """The revision before the HIL-rate changes (deadline-spun emulator, folded health poll, leaner
@@ -46,20 +44,6 @@ EMULATOR_PRIORITY, LOOP_PRIORITY = "20", "10"
 def plan_ms(extra_bytes: int = 0) -> float:
     """The bus plan's time per tick: wire time plus one latency-timer wait per read transaction."""
     return (BUS_PLAN_BYTES + extra_bytes) * 10 / BAUD * 1000 + READ_TRANSACTIONS * LATENCY_MS
-
-
-@contextmanager
-def low_wakeup_latency() -> Iterator[None]:
-    """The CPU wake-up latency request a control host runs with (README: ``cpu_wakeup_latency_us = 0``),
-    held by the bench process. PM QoS is system-wide, so the emulator, the pty's kernel workers and the
-    loop under test (of either tree) all run with it; where it is not permitted, a warning."""
-    from salamander_rt.realtime import limit_cpu_wakeup_latency, release_cpu_wakeup_latency
-
-    limit_cpu_wakeup_latency(0)
-    try:
-        yield
-    finally:
-        release_cpu_wakeup_latency()
 
 
 def steal_ms() -> float:
@@ -121,13 +105,7 @@ def emulated_bus(tree: Path, *args: str) -> Iterator[EmulatorRun]:
 
 def calibration_at(rate_hz: float, folder: Path, tree: Path = HERE) -> Path:
     """A copy of ``tree``'s ``calibration/`` in ``folder`` with ``control_rate_hz`` set to ``rate_hz``."""
-    target = folder / f"calibration-{rate_hz:g}hz"
-    shutil.copytree(tree / "calibration", target)
-    robot = target / "robot.toml"
-    text, n = re.subn(r"(?m)^control_rate_hz = .*$", f"control_rate_hz = {rate_hz:.1f}", robot.read_text())
-    assert n == 1, "robot.toml has no control_rate_hz line"
-    robot.write_text(text)
-    return target
+    return edited_calibration(folder / f"calibration-{rate_hz:g}hz", "control_rate_hz", f"{rate_hz:.1f}", tree)
 
 
 def run_loop(tree: Path, link: Path, rate_hz: float, walk_s: float) -> dict[str, Any]:

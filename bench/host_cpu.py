@@ -16,7 +16,8 @@ import statistics
 from pathlib import Path
 
 from bench.common import Effect, Row, Section, main
-from bench.hil import BEFORE, HERE, before_tree, emulated_bus, low_wakeup_latency, tick_times
+from bench.hil import BEFORE, HERE, before_tree, emulated_bus, tick_times
+from salamander_rt.realtime import cpu_wakeup_latency_limited
 
 RATE_HZ = 100.0
 GOAL_RATIO = 0.5
@@ -42,7 +43,7 @@ def cpu_per_tick_us(host: Path, ticks: int, port_class: str = "") -> float:
 
 
 def measure(quick: bool) -> Section:
-    with low_wakeup_latency():
+    with cpu_wakeup_latency_limited(0):  # the recommended host setting; PM QoS is system-wide
         return _measure(quick)
 
 

@@ -16,8 +16,6 @@ Run: ``python -m bench.loop_effects [--quick]``.
 from __future__ import annotations
 
 import contextlib
-import ctypes
-import ctypes.util
 import gc
 import os
 import resource
@@ -35,10 +33,11 @@ from salamander_rt.config import Calibration, load_calibration
 from salamander_rt.control.spine import make_spine_controller
 from salamander_rt.eval.logging_session import open_recorder
 from salamander_rt.realtime import (
-    limit_cpu_wakeup_latency,
+    cpu_wakeup_latency_limited,
     lock_memory,
     pin_thread,
-    release_cpu_wakeup_latency,
+    unlock_memory,
+    use_normal_scheduling,
     use_realtime_priority,
 )
 from salamander_rt.record.recorder import Recorder
@@ -267,14 +266,14 @@ def recorder_placement(bench: Bench) -> list[Effect]:
 # -- the daemon's real-time options --------------------------------------------------------------------
 def wakeup_latency(bench: Bench) -> list[Effect]:
     def run(limited: bool) -> TimingSummary:
-        if limited and not limit_cpu_wakeup_latency(0):
-            raise NotPermitted(
-                "CPU wake-up latency 0", "/dev/cpu_dma_latency is not writable (needs root or a udev rule)"
-            )
-        try:
+        if not limited:
             return bench.run(MonotonicClock())[0]
-        finally:
-            release_cpu_wakeup_latency()
+        with cpu_wakeup_latency_limited(0) as granted:
+            if not granted:
+                raise NotPermitted(
+                    "CPU wake-up latency 0", "/dev/cpu_dma_latency is not writable (needs root or a udev rule)"
+                )
+            return bench.run(MonotonicClock())[0]
 
     offs, ons = [], []
     for _ in range(bench.rounds):
@@ -308,10 +307,6 @@ def background_load(processes: int) -> Iterator[None]:
             process.wait()
 
 
-def normal_scheduling() -> None:
-    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-
-
 def sched_fifo(bench: Bench) -> list[Effect]:
     """SCHED_FIFO under background load, then CPU pinning on top of it."""
     runs: dict[str, list[TimingSummary]] = {"normal": [], "fifo": [], "pinned": []}
@@ -328,7 +323,7 @@ def sched_fifo(bench: Bench) -> list[Effect]:
                 runs["pinned"].append(bench.run(MonotonicClock())[0])
             finally:
                 os.sched_setaffinity(0, every_cpu)
-                normal_scheduling()
+                use_normal_scheduling()
 
     def late(mode: str) -> str:
         p99 = median([t.lateness_p99_us for t in runs[mode]])
@@ -357,11 +352,6 @@ def sched_fifo(bench: Bench) -> list[Effect]:
             "next step on a robot computer",
         ),
     ]
-
-
-def unlock_memory() -> None:
-    libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
-    libc.munlockall()
 
 
 def page_faults(bench: Bench) -> float:

@@ -15,7 +15,8 @@ from pathlib import Path
 from typing import Any
 
 from bench.common import Effect, Row, Section, main
-from bench.hil import BEFORE, HERE, before_tree, emulated_bus, low_wakeup_latency, plan_ms, run_loop, steal_ms
+from bench.hil import BEFORE, HERE, before_tree, emulated_bus, plan_ms, run_loop, steal_ms
+from salamander_rt.realtime import cpu_wakeup_latency_limited
 
 GOAL_HZ = 200.0
 FULL_RATES = (175.0, 200.0, 215.0, 230.0)
@@ -71,7 +72,7 @@ def describe(rate: float, result: dict[str, Any]) -> str:
 
 
 def measure(quick: bool) -> Section:
-    with low_wakeup_latency():
+    with cpu_wakeup_latency_limited(0):  # the recommended host setting; PM QoS is system-wide
         return _measure(quick)
 
 

@@ -28,14 +28,13 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
-from bench.common import Effect, Row, Section, main, median
+from bench.common import REPO, Effect, Row, Section, main, median
 from bench.sim_speed_worker import record_walk, time_loop, time_replay
 from salamander_rt.config import Calibration, load_calibration
 
 BASE_REVISION = "9e3b034"
 """main before the tick was made allocation-free (the commit that added ``bench/common.py``)."""
 
-REPO = Path(__file__).resolve().parent.parent
 WORKER = Path(__file__).with_name("sim_speed_worker.py")
 SPEED_GOAL = 100.0
 """× real time."""

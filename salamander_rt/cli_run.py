@@ -55,6 +55,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     print_joint_table(calibration)
     pacing = ", real time" if args.realtime else ""
     clock = make_clock(backend, args.realtime)
+    lockstep = isinstance(clock, SimClock)  # simulated time: the log and the view may wait, never drop
     mocap = open_mocap(args)
     recorder = None
     if not args.no_log:
@@ -66,19 +67,15 @@ def cmd_run(args: argparse.Namespace) -> int:
             args.spine,
             clock.now(),
             {"duration_s": str(args.duration), "terrain": args.terrain, "seed": str(args.seed)},
-            lossless=isinstance(clock, SimClock),
+            lossless=lockstep,
             policy=policy,
-            process=not isinstance(clock, SimClock),
+            process=not lockstep,
         )
         print(f"logging to {path}")
         if mocap is not None:
             mocap.events = recorder.event
     ground = Ground(args.terrain, args.seed)
-    viewer = (
-        start_live_view(args.rerun, calibration, lossless=isinstance(clock, SimClock), ground=ground)
-        if args.rerun
-        else None
-    )
+    viewer = start_live_view(args.rerun, calibration, lossless=lockstep, ground=ground) if args.rerun else None
     sinks = [s for s in (recorder, viewer) if s is not None]
     observers = [s.put for s in sinks]
     events = fan_out([s.event for s in sinks]) if sinks else None

@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import ctypes.util
 import logging
 import os
+from collections.abc import Iterator
 
 log = logging.getLogger(__name__)
 
@@ -21,21 +25,31 @@ def use_realtime_priority(priority: int, what: str) -> bool:
     return True
 
 
+def use_normal_scheduling() -> None:
+    """Back to SCHED_OTHER for the calling thread (undoes :func:`use_realtime_priority`)."""
+    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+
 MCL_CURRENT, MCL_FUTURE = 1, 2
+
+
+def _libc() -> ctypes.CDLL:
+    return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
 
 
 def lock_memory() -> bool:
     """``mlockall(MCL_CURRENT | MCL_FUTURE)``: no page faults in the loop. Needs root or ``LimitMEMLOCK``."""
-    import ctypes
-    import ctypes.util
-
-    libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
-    if libc.mlockall(MCL_CURRENT | MCL_FUTURE) != 0:
+    if _libc().mlockall(MCL_CURRENT | MCL_FUTURE) != 0:
         errno = ctypes.get_errno()
         log.warning("mlockall not permitted (%s); memory may be paged (set LimitMEMLOCK=infinity)", os.strerror(errno))
         return False
     log.info("memory locked (mlockall)")
     return True
+
+
+def unlock_memory() -> None:
+    """``munlockall``: undoes :func:`lock_memory` (the benchmarks switch it off and on)."""
+    _libc().munlockall()
 
 
 def pin_thread(cpus: tuple[int, ...], what: str) -> bool:
@@ -50,28 +64,31 @@ def pin_thread(cpus: tuple[int, ...], what: str) -> bool:
 
 
 CPU_DMA_LATENCY = "/dev/cpu_dma_latency"
-_latency_requests: list[int] = []
-"""Open ``/dev/cpu_dma_latency`` descriptors: the kernel honours a request while its file stays open."""
 
 
-def limit_cpu_wakeup_latency(max_us: int, device: str = CPU_DMA_LATENCY) -> bool:
+def limit_cpu_wakeup_latency(max_us: int, device: str = CPU_DMA_LATENCY) -> int | None:
     """Ask the kernel (PM QoS) to keep every CPU out of idle states that take longer than ``max_us`` to
-    leave, for the rest of the process. A halted CPU (a deep C-state, or a VM's halt-poll idle) wakes
-    slowly and cold; on the 2-core bench VM this cut the loop's compute per tick from ≈ 150 to ≈ 40 µs
-    at 100 Hz (``bench/loop_effects.py``). It costs idle power. Needs write access to the device (root,
-    or a udev rule); otherwise logs a warning."""
+    leave, while the returned descriptor stays open (``run`` and the daemon keep it for their lifetime).
+    A halted CPU (a deep C-state, or a VM's halt-poll idle) wakes slowly and cold; on the 2-core bench
+    VM this cut the loop's compute per tick about threefold at 100 Hz (``bench/loop_effects.py``). It
+    costs idle power. Needs write access to the device (root, or a udev rule); otherwise logs a
+    warning and returns ``None``."""
     try:
         fd = os.open(device, os.O_WRONLY)
     except OSError as exc:
         log.warning("%s not writable (%s); CPU idle states stay as they are", device, exc)
-        return False
+        return None
     os.write(fd, max_us.to_bytes(4, "little", signed=True))
-    _latency_requests.append(fd)
     log.info("CPU wake-up latency limited to %d us (%s held open)", max_us, device)
-    return True
+    return fd
 
 
-def release_cpu_wakeup_latency() -> None:
-    """Drop every request made by :func:`limit_cpu_wakeup_latency` (the benchmarks switch it off and on)."""
-    while _latency_requests:
-        os.close(_latency_requests.pop())
+@contextlib.contextmanager
+def cpu_wakeup_latency_limited(max_us: int, device: str = CPU_DMA_LATENCY) -> Iterator[bool]:
+    """:func:`limit_cpu_wakeup_latency` for the block only; yields whether the request was granted."""
+    fd = limit_cpu_wakeup_latency(max_us, device)
+    try:
+        yield fd is not None
+    finally:
+        if fd is not None:
+            os.close(fd)

@@ -167,14 +167,14 @@ def test_real_time_settings_degrade_with_a_warning(caplog: pytest.LogCaptureFixt
 def test_the_cpu_wakeup_latency_request_is_held_while_asked_for(
     tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
-    from salamander_rt.realtime import limit_cpu_wakeup_latency, release_cpu_wakeup_latency
+    from salamander_rt.realtime import cpu_wakeup_latency_limited, limit_cpu_wakeup_latency
 
     device = tmp_path / "cpu_dma_latency"  # the kernel's device takes a 32-bit value the same way
     device.write_bytes(b"")
-    assert limit_cpu_wakeup_latency(0, str(device))
-    assert device.read_bytes() == (0).to_bytes(4, "little")
-    release_cpu_wakeup_latency()
-    assert not limit_cpu_wakeup_latency(0, str(tmp_path / "missing" / "cpu_dma_latency"))
+    with cpu_wakeup_latency_limited(0, str(device)) as granted:
+        assert granted
+        assert device.read_bytes() == (0).to_bytes(4, "little")
+    assert limit_cpu_wakeup_latency(0, str(tmp_path / "missing" / "cpu_dma_latency")) is None
     assert any("not writable" in r.getMessage() for r in caplog.records if r.levelname == "WARNING")
 
 

@@ -145,3 +145,12 @@ def test_a_stalled_writer_costs_drops_never_a_wait(records: list[TickRecord], tm
     recorder.close({"outcome": "completed"})
     report = inspect_log(spec.path)
     assert report.finished and report.dropped == dropped == recorder.dropped
+
+
+def test_a_run_summary_longer_than_a_pipe_write_arrives_whole(tmp_path: Path) -> None:
+    spec = LogSpec(tmp_path / "long.mcap", load_calibration(), "sim", "off", 0.0, time.time_ns(), {})
+    recorder = RecorderProcess(spec)
+    note = "x" * 10_000  # more than PIPE_BUF: the stop frame goes in several writes
+    recorder.close({"outcome": "completed", "note": note})
+    summary = inspect_log(spec.path).metadata["run_summary"]
+    assert summary["outcome"] == "completed" and summary["note"] == note

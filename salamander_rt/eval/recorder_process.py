@@ -2,11 +2,11 @@
 
 The control thread's part of a tick is :func:`salamander_rt.record.tickrow.pack` (one flat row, a few
 µs) and one non-blocking ``write`` on a pipe: no feeder thread, no pickling, nothing that waits. A
-frame is ``length (4 bytes) | kind (1 byte) | payload``, at most ``PIPE_BUF`` bytes, so every write is
-atomic: it goes in whole or not at all (the pipe is full: the record is dropped and counted). The
-pipe holds ``PIPE_BYTES`` (several seconds of ticks). The writer process turns each frame back into
-the :class:`TickRecord` or event and hands it to an ordinary :class:`Recorder` (same topics, same
-chunking, same crash behaviour).
+frame is ``length (4 bytes) | kind (1 byte) | payload``; a tick or event frame is at most
+``PIPE_BUF`` bytes, so its write is atomic: it goes in whole or not at all (the pipe is full: the
+record is dropped and counted). The pipe holds ``PIPE_BYTES`` (several seconds of ticks). The writer
+process turns each frame back into the :class:`TickRecord` or event and hands it to an ordinary
+:class:`Recorder` (same topics, same chunking, same crash behaviour).
 
 Start-up waits until the writer has created the file, so a log that cannot be written is an error
 before anything is energised. Shutdown: :meth:`RecorderProcess.close` sends the run summary and waits
@@ -46,8 +46,8 @@ POLL_S = 0.05
 """How often the writer process looks at the pipe (and the control process at its replies)."""
 PIPE_BYTES = 1 << 20
 """Requested pipe capacity (``F_SETPIPE_SZ``): ≈ 15 s of 100 Hz ticks; the kernel may grant less."""
-MAX_FRAME = select.PIPE_BUF
 MAX_EVENT_TEXT = 2048
+"""Bytes of an event's text: every tick and event frame stays below ``PIPE_BUF`` (an atomic write)."""
 TICK, EVENT, STOP = b"T", b"E", b"S"
 _HEADER = struct.Struct("<I")
 _EVENT = struct.Struct("<di")
@@ -99,12 +99,24 @@ class RecorderProcess:
             return False
         return True
 
+    def _send_whole(self, frame: bytes, deadline: float) -> None:
+        """The stop frame, of any length, waiting for room (nothing else writes once closed)."""
+        while frame and self._process.is_alive() and time.monotonic() < deadline:
+            if not select.select([], [self._fd], [], POLL_S)[1]:
+                continue  # the pipe is full: the writer is still catching up
+            try:
+                frame = frame[os.write(self._fd, frame) :]
+            except BlockingIOError:
+                continue
+            except BrokenPipeError:
+                return
+
     def put(self, record: TickRecord) -> None:
-        if not self._send(TICK, pack(record)):
+        if self._closed or not self._send(TICK, pack(record)):
             self.dropped += 1
 
     def event(self, time_s: float, level: int, text: str) -> None:
-        if not self._send(EVENT, _EVENT.pack(time_s, level) + text.encode()[:MAX_EVENT_TEXT]):
+        if self._closed or not self._send(EVENT, _EVENT.pack(time_s, level) + text.encode()[:MAX_EVENT_TEXT]):
             self.dropped += 1
 
     def close(self, summary: dict[str, str] | None = None) -> None:
@@ -112,10 +124,9 @@ class RecorderProcess:
         if self._closed:
             return
         self._closed = True
-        stop = json.dumps({"dropped": self.dropped, "summary": summary or {}}).encode()[: MAX_FRAME - 8]
+        stop = json.dumps({"dropped": self.dropped, "summary": summary or {}}).encode()
         deadline = time.monotonic() + CLOSE_TIMEOUT_S
-        while self._process.is_alive() and time.monotonic() < deadline and not self._send(STOP, stop):
-            time.sleep(0.01)  # the pipe is full: the writer is still catching up
+        self._send_whole(_HEADER.pack(1 + len(stop)) + STOP + stop, deadline)
         finished = False
         while time.monotonic() < deadline and (self._process.is_alive() or self._replies.poll(0)):
             if self._replies.poll(POLL_S):
