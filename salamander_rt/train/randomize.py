@@ -12,7 +12,12 @@
   down to a quarter, armature up to 2.5 ×, friction up to 7 ×), mass ±25 %, foot friction 0.4–1.0 and
   latency 0–30 ms — for a policy that must hold on a robot nobody has identified yet;
 - a TOML file: ``[ranges]`` ``name = [low, high]`` for any twin parameter, and ``[mocap]`` ``noise_m``,
-  ``noise_rad``, ``dropout``, ``dropout_s``.
+  ``noise_rad``, ``dropout``, ``dropout_s``; ``base = "wide"`` (or ``"identified"``) starts from a
+  preset, which ``[ranges]`` and ``[mocap]`` then override; and any number of ``[[focus]]`` tables
+  (``name``, ``share``, ``[focus.ranges]``): that share of the episodes draws the focus's parameters
+  from its narrower ranges instead — a corner of the ranges that matters, such as a robot whose servos
+  are weak in every number at once, which independent draws almost never produce together
+  (``calibration/randomize/weak-corner.toml``).
 
 Each parameter is drawn uniformly in its range (a factor log-uniformly), per episode, from the
 episode's seed (so a seed's training is repeatable). Mocap: Gaussian noise on the position (``noise_m``)
@@ -54,35 +59,61 @@ class MocapNoise:
     """Longest dropout (each lasts uniformly 1 decision … this long)."""
 
 
+Ranges = dict[str, tuple[float, float]]
+
+
+@dataclass(frozen=True)
+class Focus:
+    """A share of the episodes that draws some parameters from narrower ranges of their own."""
+
+    name: str
+    share: float
+    ranges: Ranges
+
+
 @dataclass(frozen=True)
 class Randomization:
     name: str
-    ranges: dict[str, tuple[float, float]]
+    ranges: Ranges
     mocap: MocapNoise = field(default_factory=MocapNoise)
     centre: dict[str, float] = field(default_factory=dict)
     """Each parameter's value on the calibration's own twin (factors: 1): where :meth:`at` shrinks to."""
+    focus: tuple[Focus, ...] = ()
 
     def at(self, strength: float) -> Randomization:
-        """The ranges and mocap corruption scaled by ``strength`` (0: the calibration's twin, clean mocap;
-        1: as given) — the training curriculum widens them as the policy learns."""
+        """The ranges (the focuses' too) and mocap corruption scaled by ``strength`` (0: the calibration's
+        twin, clean mocap; 1: as given) — the training curriculum widens them as the policy learns."""
         if strength >= 1.0:
             return self
         s = max(0.0, strength)
-        ranges = {}
-        for name, (low, high) in self.ranges.items():
-            c = self.centre.get(name, 1.0)
-            if parameter(name, "randomization").multiplies:
-                ranges[name] = (c * (low / c) ** s, c * (high / c) ** s)
-            else:
-                ranges[name] = (c + s * (low - c), c + s * (high - c))
         m = self.mocap
         mocap = MocapNoise(s * m.noise_m, s * m.noise_rad, s * m.dropout, m.dropout_s)
-        return Randomization(self.name, ranges, mocap, self.centre)
+        focus = tuple(Focus(f.name, f.share, self._scaled(f.ranges, s)) for f in self.focus)
+        return Randomization(self.name, self._scaled(self.ranges, s), mocap, self.centre, focus)
+
+    def _scaled(self, ranges: Ranges, s: float) -> Ranges:
+        scaled = {}
+        for name, (low, high) in ranges.items():
+            c = self.centre.get(name, 1.0)
+            if parameter(name, "randomization").multiplies:
+                scaled[name] = (c * (low / c) ** s, c * (high / c) ** s)
+            else:
+                scaled[name] = (c + s * (low - c), c + s * (high - c))
+        return scaled
 
     def sample(self, rng: np.random.Generator) -> dict[str, float]:
-        """One twin's parameter values (factors log-uniform, values uniform)."""
+        """One twin's parameter values (factors log-uniform, values uniform), from a focus's ranges in
+        that focus's share of the draws."""
+        ranges = self.ranges
+        if self.focus:  # one extra draw only then, so a file without focus samples as it always has
+            pick, below = rng.random(), 0.0
+            for focus in self.focus:
+                below += focus.share
+                if pick < below:
+                    ranges = {**ranges, **focus.ranges}
+                    break
         values = {}
-        for name, (low, high) in self.ranges.items():
+        for name, (low, high) in ranges.items():
             if parameter(name, "randomization").multiplies:
                 values[name] = float(math.exp(rng.uniform(math.log(low), math.log(high))))
             else:
@@ -94,6 +125,10 @@ class Randomization:
             "name": self.name,
             "ranges": {k: list(v) for k, v in self.ranges.items()},
             "mocap": vars(self.mocap).copy(),
+            "focus": [
+                {"name": f.name, "share": f.share, "ranges": {k: list(v) for k, v in f.ranges.items()}}
+                for f in self.focus
+            ],
         }
 
 
@@ -155,39 +190,73 @@ def centres(calibration: Calibration, names: list[str]) -> dict[str, float]:
 def load_randomization(text: str, calibration: Calibration) -> Randomization:
     """A preset name or a TOML file (``--randomize``), centred on the calibration's twin."""
     found = _load(text, calibration)
-    return Randomization(found.name, found.ranges, found.mocap, centres(calibration, list(found.ranges)))
+    names = list(dict.fromkeys([*found.ranges, *(n for f in found.focus for n in f.ranges)]))
+    return Randomization(found.name, found.ranges, found.mocap, centres(calibration, names), found.focus)
 
 
-def _load(text: str, calibration: Calibration) -> Randomization:
+def _preset(text: str, calibration: Calibration) -> Randomization | None:
     if text == "identified":
         return identified(calibration)
     if text == "wide":
         return wide(calibration)
+    return None
+
+
+def _load(text: str, calibration: Calibration) -> Randomization:
+    preset = _preset(text, calibration)
+    if preset is not None:
+        return preset
     file = Path(text)
     if not file.is_file():
         raise ConfigError("--randomize", text, f"neither a preset ({', '.join(PRESETS)}) nor a file")
     root = Table.load(file)
-    ranges_table = root.table("ranges")
-    ranges: dict[str, tuple[float, float]] = {}
-    for name in ranges_table.names():
-        found = parameter(name, root.source, ranges_table.key(name))
-        span = ranges_table.raw(name)
+    base = root.string("base", choices=PRESETS) if root.has("base") else ""
+    start = _preset(base, calibration) or Randomization(file.stem, {})
+    if not base and not root.has("ranges"):
+        raise root.error("ranges", f'missing: give [ranges] or start from a preset (base = "{PRESETS[-1]}")')
+    ranges = {**start.ranges, **_ranges(root.optional_table("ranges"))}
+    noise = start.mocap
+    if root.has("mocap"):
+        mocap = root.table("mocap")
+        noise = MocapNoise(
+            mocap.number("noise_m", 0.0, minimum=0.0, maximum=0.1),
+            mocap.number("noise_rad", 0.0, minimum=0.0, maximum=0.5),
+            mocap.number("dropout", 0.0, minimum=0.0, maximum=1.0),
+            mocap.number("dropout_s", 0.0, minimum=0.0, maximum=10.0),
+        )
+        mocap.finish()
+    focus = tuple(_focus(table) for table in root.tables("focus")) if root.has("focus") else ()
+    total = sum(f.share for f in focus)
+    if total > 1.0:
+        raise root.error("focus", f"the shares add up to {total:g}; together they can take at most 1 (every episode)")
+    root.finish()
+    return Randomization(file.stem, ranges, noise, focus=focus)
+
+
+def _ranges(table: Table) -> Ranges:
+    """``name = [low, high]`` for each twin parameter of a ``ranges`` table, each checked."""
+    ranges: Ranges = {}
+    for name in table.names():
+        found = parameter(name, table.source, table.key(name))
+        span = table.raw(name)
         if not (isinstance(span, list) and len(span) == 2 and all(isinstance(v, int | float) for v in span)):
-            raise ranges_table.error(name, f"expected [low, high], got {span!r}")
-        low, high = (found.check(float(v), root.source, ranges_table.key(name)) for v in span)
+            raise table.error(name, f"expected [low, high], got {span!r}")
+        low, high = (found.check(float(v), table.source, table.key(name)) for v in span)
         if not low <= high or (found.multiplies and low <= 0.0):
-            raise ranges_table.error(name, f"[{low:g}, {high:g}]: needs 0 < low ≤ high for a factor, low ≤ high else")
+            raise table.error(name, f"[{low:g}, {high:g}]: needs 0 < low ≤ high for a factor, low ≤ high else")
         ranges[name] = (low, high)
-    mocap = root.optional_table("mocap")
-    noise = MocapNoise(
-        mocap.number("noise_m", 0.0, minimum=0.0, maximum=0.1),
-        mocap.number("noise_rad", 0.0, minimum=0.0, maximum=0.5),
-        mocap.number("dropout", 0.0, minimum=0.0, maximum=1.0),
-        mocap.number("dropout_s", 0.0, minimum=0.0, maximum=10.0),
-    )
-    for table in (ranges_table, mocap, root):
-        table.finish()
-    return Randomization(file.stem, ranges, noise)
+    table.finish()
+    return ranges
+
+
+def _focus(table: Table) -> Focus:
+    name = table.string("name")
+    share = table.number("share", exclusive_minimum=0.0, maximum=1.0)
+    ranges = _ranges(table.table("ranges"))
+    if not ranges:
+        raise table.error("ranges", "empty: a focus needs at least one parameter's range")
+    table.finish()
+    return Focus(name, share, ranges)
 
 
 class MocapCorruption:
@@ -223,7 +292,12 @@ class MocapCorruption:
 def describe(randomization: Randomization) -> str:
     ranges = ", ".join(f"{k} {lo:g}–{hi:g}" for k, (lo, hi) in randomization.ranges.items())
     m = randomization.mocap
+    focus = "".join(
+        f"; focus {f.name} ({100 * f.share:g} % of episodes): "
+        + ", ".join(f"{k} {lo:g}–{hi:g}" for k, (lo, hi) in f.ranges.items())
+        for f in randomization.focus
+    )
     return (
         f"{randomization.name}: {ranges}; mocap noise {m.noise_m * 1000:g} mm / {math.degrees(m.noise_rad):.2g}°, "
-        f"dropouts {100 * m.dropout:g} % per decision up to {m.dropout_s:g} s"
+        f"dropouts {100 * m.dropout:g} % per decision up to {m.dropout_s:g} s{focus}"
     )
