@@ -1,5 +1,5 @@
 """Training over several seeds: one training per seed on a worker pool (processes here, or Ray), the
-spread across seeds, and the best by validation shipped.
+spread across seeds, and the best by validation exported (to ``--out``).
 
 Each seed trains in a temporary folder of its worker (which may be another machine of a Ray cluster)
 and hands back its files' bytes; this process writes them beside ``--out`` as ``<stem>.seed<S>.*``,
@@ -152,7 +152,7 @@ def plot_seeds(outcomes: list[SeedOutcome], best: SeedOutcome, path: Path, *, ti
     for outcome in outcomes:
         steps = [r["steps"] / 1000 for r in outcome.curve]
         width = 2.4 if outcome is best else 1.0
-        label = f"seed {outcome.seed}" + (" (shipped)" if outcome is best else "")
+        label = f"seed {outcome.seed}" + (" (best by validation)" if outcome is best else "")
         ratios = [r["ratio"] for r in outcome.curve]
         ratio_ax.plot(steps, ratios, linewidth=width, marker="o", markersize=3, label=label)
         success_ax.plot(steps, [100 * r["success"] for r in outcome.curve], linewidth=width, marker="s", markersize=3)
