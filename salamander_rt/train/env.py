@@ -112,7 +112,9 @@ class SalamanderEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.randomization = randomization
         self.curriculum = 1.0
         """How much of the randomisation's ranges this episode draws from (:meth:`Randomization.at`); the
-        training callback widens it from 0 to 1 over the first part of training."""
+        training callback widens it from 0 to 1 over the first part of training, through
+        :meth:`set_curriculum` (an attribute set on the vectorised env would land on its ``Monitor``
+        wrapper, not here)."""
         self.twin_values: dict[str, float] = {}
         """The twin parameters of the current episode (empty without randomisation)."""
         self._corrupt: MocapCorruption | None = None
@@ -157,6 +159,10 @@ class SalamanderEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._xy = self._episode.torso_xy_m()
         self.start_xy_m = self._xy.copy()
         return self._observe(self._episode), {}
+
+    def set_curriculum(self, strength: float) -> None:
+        """The randomisation strength of the episodes from the next reset on (0 … 1)."""
+        self.curriculum = strength
 
     def _observe(self, episode: Episode) -> NDArray[np.float32]:
         """The policy's observation of the next tick, through the mocap corruption if randomised."""

@@ -24,6 +24,7 @@ import numpy as np
 import torch
 from stable_baselines3 import SAC
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.vec_env import VecEnv
 
 from salamander_rt.config.calibration import Calibration
 from salamander_rt.control.observation import spec_hash
@@ -179,7 +180,7 @@ class CurveCallback(BaseCallback):
         steps = self.num_timesteps
         if self.config.randomization is not None and steps % CURRICULUM_EVERY == 0:
             ramp = self.config.randomize_ramp * self.config.steps
-            self.training_env.set_attr("curriculum", 1.0 if ramp <= 0 else min(1.0, steps / ramp))
+            set_curriculum(self.training_env, 1.0 if ramp <= 0 else min(1.0, steps / ramp))
         if steps % self.config.eval_every == 0:
             moved = [walk_displacement_m(self.calibration, self.eval_env, self.model, s) for s in CURVE_SEEDS]  # type: ignore[arg-type]
             ratio = float(np.mean(moved)) / self.baseline_m
@@ -209,6 +210,14 @@ class CurveCallback(BaseCallback):
         if steps % self.config.checkpoint_every == 0:
             self.model.save(self.out.with_suffix(f".step{steps}.zip"))
         return True
+
+
+def set_curriculum(vec_env: VecEnv, strength: float) -> None:
+    """The randomisation strength of every training env. A method call: ``env_method`` reaches the
+    :class:`SalamanderEnv` through its ``Monitor`` wrapper, where ``set_attr`` set an attribute on the
+    wrapper itself and left every episode on the calibration's twin (the bug of every randomised
+    training before 2026-12-17 17:45 UTC)."""
+    vec_env.env_method("set_curriculum", strength)
 
 
 def write_curve(out: Path, rows: list[dict[str, float]]) -> None:
