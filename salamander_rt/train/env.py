@@ -136,10 +136,11 @@ class SalamanderEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             self._episode.close()
         if self.randomization is not None:
             rng = np.random.default_rng([RANDOMIZE_STREAM, self._episode_seed])
-            self.twin_values = self.randomization.at(self.curriculum).sample(rng)
+            randomization = self.randomization.at(self.curriculum)
+            self.twin_values = randomization.sample(rng)
             self._twin = Twin(with_values(self.calibration, self.twin_values))
             decision_s = self.decimation * self.calibration.robot.control_period_s
-            self._corrupt = MocapCorruption(self.randomization.at(self.curriculum).mocap, decision_s, rng)
+            self._corrupt = MocapCorruption(randomization.mocap, decision_s, rng)
         method = self.method
         spine_rest = float(self._rest[-1]) if "spine" in method.action_joints else 0.0
         self._spine = (

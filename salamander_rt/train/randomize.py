@@ -123,13 +123,18 @@ class Randomization:
     def as_dict(self) -> dict[str, Any]:
         return {
             "name": self.name,
-            "ranges": {k: list(v) for k, v in self.ranges.items()},
+            "ranges": _as_lists(self.ranges),
             "mocap": vars(self.mocap).copy(),
-            "focus": [
-                {"name": f.name, "share": f.share, "ranges": {k: list(v) for k, v in f.ranges.items()}}
-                for f in self.focus
-            ],
+            "focus": [{"name": f.name, "share": f.share, "ranges": _as_lists(f.ranges)} for f in self.focus],
         }
+
+
+def _as_lists(ranges: Ranges) -> dict[str, list[float]]:
+    return {k: list(v) for k, v in ranges.items()}
+
+
+def _spans(ranges: Ranges) -> str:
+    return ", ".join(f"{k} {lo:g}–{hi:g}" for k, (lo, hi) in ranges.items())
 
 
 def identified(calibration: Calibration) -> Randomization:
@@ -290,12 +295,10 @@ class MocapCorruption:
 
 
 def describe(randomization: Randomization) -> str:
-    ranges = ", ".join(f"{k} {lo:g}–{hi:g}" for k, (lo, hi) in randomization.ranges.items())
+    ranges = _spans(randomization.ranges)
     m = randomization.mocap
     focus = "".join(
-        f"; focus {f.name} ({100 * f.share:g} % of episodes): "
-        + ", ".join(f"{k} {lo:g}–{hi:g}" for k, (lo, hi) in f.ranges.items())
-        for f in randomization.focus
+        f"; focus {f.name} ({100 * f.share:g} % of episodes): {_spans(f.ranges)}" for f in randomization.focus
     )
     return (
         f"{randomization.name}: {ranges}; mocap noise {m.noise_m * 1000:g} mm / {math.degrees(m.noise_rad):.2g}°, "
