@@ -101,6 +101,11 @@ class TrainConfig:
     def method_spec(self) -> Method:
         return make_method(self.method, joints=self.joints)
 
+    def curriculum_at(self, steps: int) -> float:
+        """The randomisation strength after ``steps`` environment steps (0 … 1, :attr:`randomize_ramp`)."""
+        ramp = self.randomize_ramp * self.steps
+        return 1.0 if ramp <= 0 else min(1.0, steps / ramp)
+
     def hyperparameters(self) -> dict[str, float]:
         return {**PAPER_SAC[self.method_spec().joint_count], **self.sac}
 
@@ -179,8 +184,7 @@ class CurveCallback(BaseCallback):
     def _on_step(self) -> bool:
         steps = self.num_timesteps
         if self.config.randomization is not None and steps % CURRICULUM_EVERY == 0:
-            ramp = self.config.randomize_ramp * self.config.steps
-            set_curriculum(self.training_env, 1.0 if ramp <= 0 else min(1.0, steps / ramp))
+            set_curriculum(self.training_env, self.config.curriculum_at(steps))
         if steps % self.config.eval_every == 0:
             moved = [walk_displacement_m(self.calibration, self.eval_env, self.model, s) for s in CURVE_SEEDS]  # type: ignore[arg-type]
             ratio = float(np.mean(moved)) / self.baseline_m
@@ -249,7 +253,7 @@ def train(calibration: Calibration, config: TrainConfig, out: Path, *, progress:
         seed=config.seed * 1_000_000,
         randomization=config.randomization,
     )
-    env.curriculum = 0.0 if config.randomize_ramp > 0 else 1.0
+    env.curriculum = config.curriculum_at(0)
     hp = config.hyperparameters()
     model = SAC(
         "MlpPolicy",
