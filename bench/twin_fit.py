@@ -8,6 +8,11 @@ and 20 ms command latency. Two 24 s runs are logged through the real dynamixel-s
 default parameters to them from ``calibration/`` (the defaults). Goals: the mean RMS joint-angle gap
 and the forward displacement error each shrink by ≥ 80 %, and each perturbed parameter comes back
 within 15 % (or the fit's correlations say which ones such runs cannot separate).
+
+The HIL pipeline (the host's write on the bus, the pty, the emulator's real-time stepping) has a
+command-to-motion latency of its own that the twin does not model, so the latency such runs hold is
+the 20 ms plus the pipeline's. The bench measures the pipeline's the same way: one sine run on the
+unperturbed emulator, ``identify twin --params latency_s``; the latency's truth is 20 ms plus that.
 Run: ``python -m bench.twin_fit [--quick]``.
 """
 
@@ -68,18 +73,30 @@ def robot_run(folder: Path, config: Path, spine: str, seconds: float) -> Path:
     return log
 
 
+def identify(folder: Path, logs: list[Path], names: tuple[str, ...], name: str) -> dict[str, Any]:
+    """``identify twin`` on ``logs`` (the default search, 2 workers); its JSON report."""
+    report_file = folder / f"{name}.json"
+    cmd = [CLI, "identify", "twin", *map(str, logs), "--params", ",".join(names), "--out", str(folder / f"{name}-twin")]
+    cmd += ["--json", str(report_file), "--workers", "2", "--iterations", "40"]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=3600)
+    if done.returncode != 0:
+        raise RuntimeError(f"identify twin failed ({done.returncode}): {done.stderr.strip()[-2000:]}")
+    report: dict[str, Any] = json.loads(report_file.read_text())
+    return report
+
+
 def measure(quick: bool) -> Section:
     runs, seconds = (("sine",), 8.0) if quick else (("sine", "policy"), 24.0)
     names = ("XL-320.stall", "foot_friction", "latency_s") if quick else tuple(TRUTH)
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
+        (folder / "pipeline").mkdir()
+        pipeline_log = robot_run(folder / "pipeline", REPO / "calibration", "sine", seconds)
+        pipeline_s = identify(folder, [pipeline_log], ("latency_s",), "pipeline")["parameters"]["latency_s"]["value"]
         config = perturbed_calibration(folder)
         logs = [robot_run(folder, config, spine, seconds) for spine in runs]
-        report_file = folder / "fit.json"
-        cmd = [CLI, "identify", "twin", *map(str, logs), "--params", ",".join(names), "--out", str(folder / "fit")]
-        cmd += ["--json", str(report_file), "--workers", "2", "--iterations", "40"]
-        subprocess.run(cmd, check=True, capture_output=True, text=True, timeout=3600)
-        report: dict[str, Any] = json.loads(report_file.read_text())
+        report = identify(folder, logs, names, "fit")
+    truth = {**TRUTH, "latency_s": TRUTH["latency_s"] + pipeline_s}
     before = [r["before"] for r in report["runs"]]
     after = [r["after"] for r in report["runs"]]
 
@@ -88,7 +105,8 @@ def measure(quick: bool) -> Section:
 
     angle, displacement = shrink("angle_rms_mean_rad"), shrink("displacement_error_m")
     fitted = report["parameters"]
-    errors = {n: abs(fitted[n]["value"] - TRUTH[n]) / TRUTH[n] for n in names}
+    errors = {n: abs(fitted[n]["value"] - truth[n]) / truth[n] for n in names}
+    signed = {n: (fitted[n]["value"] - truth[n]) / truth[n] for n in names}
     separable = {pair["a"] for pair in report["correlated"]} | {pair["b"] for pair in report["correlated"]}
     recovered = all(errors[n] <= RECOVERY_GOAL or n in separable for n in names)
     label = f"{len(logs)} × {seconds:g} s HIL run{'s' if len(logs) > 1 else ''} ({', '.join(runs)} spine)"
@@ -104,8 +122,9 @@ def measure(quick: bool) -> Section:
     )
     recovery = Row(
         "twin fit: parameters recovered",
-        ", ".join(f"{n} {fitted[n]['value']:.3g} ({100 * errors[n]:+.0f} %)" for n in names),
-        "truth: " + ", ".join(f"{n} {TRUTH[n]:g}" for n in names),
+        ", ".join(f"{n} {fitted[n]['value']:.3g} ± {fitted[n]['std']:.2g} ({100 * signed[n]:+.0f} %)" for n in names),
+        "truth: " + ", ".join(f"{n} {truth[n]:.3g}" for n in names) + f" (latency: 20 ms + the pipeline's "
+        f"{1000 * pipeline_s:.1f} ms, fitted on the unperturbed emulator)",
         f"worst {100 * max(errors.values()):.0f} %",
         f"each within {100 * RECOVERY_GOAL:.0f} % (or named not separable)",
         recovered,

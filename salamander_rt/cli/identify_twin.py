@@ -42,9 +42,10 @@ def register(identify_sub: argparse._SubParsersAction[argparse.ArgumentParser]) 
     twin.add_argument(
         "--search",
         choices=("local", "global"),
-        default="local",
-        help="local (default): short local fits from whole-period latencies, then the best; global: a "
-        "differential evolution over a box around the base twin first (a twin far from the robot's)",
+        default="global",
+        help="global (default): CMA-ES over a box around the base twin first, then the local fit (a twin "
+        "far from the robot's); local: short local fits from whole-period latencies, then the best "
+        "(quicker, for a twin already close)",
     )
     add_pool_options(twin, "rollouts of the Jacobian")
     add_config_option(twin)

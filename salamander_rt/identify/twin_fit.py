@@ -10,9 +10,12 @@ parameters of :mod:`salamander_rt.config.variation`: factors in ``log`` space, v
 unit scaled to a typical step. The Jacobian is taken by forward differences whose rollouts run in
 parallel on the worker pool (processes, or Ray).
 
-The latency makes the cost bumpy: goals change once a control period, and the cost has a local
-minimum near every whole period of latency. The fit therefore starts with short local fits from
-latency 0, 1, … 5 periods (side by side on the pool) and finishes the best of them.
+A twin far from the robot's has more than one basin (weak servos with little gear friction and a light
+body imitate the truth's strong friction), and the latency makes the cost bumpy: goals change once a
+control period. The first phase therefore searches: by default (``search="global"``) CMA-ES over a
+box around the base twin (:func:`search_bounds`, each generation's rollouts side by side on the
+pool); or (``"local"``, for a twin already close) short local fits from latency 0, 1, … 5 periods.
+The best point is then fitted to convergence.
 
 Uncertainty: ``cov = s² (JᵀJ)⁻¹`` at the optimum, ``s² = 2·cost/(m − n)``, inflated by the residuals'
 integrated autocorrelation time (samples of a time series are not independent). The correlation
@@ -64,16 +67,26 @@ LATENCY_PERIODS = 6
 EXPLORE_NFEV = 8
 """Residual evaluations of each first-phase fit (each also takes a Jacobian per step)."""
 SEARCH_FACTOR = 5.0
-"""The global search (``search="global"``) looks for each factor within 1/5 … 5 × the base twin's."""
-SEARCH_VALUES = {
+"""The global search (``search="global"``) looks for a servo's factor within 1/5 … 5 × the base twin's …"""
+SEARCH_RANGES = {
+    "mass": (0.7, 1.3),
     "foot_friction": (0.3, 1.5),
     "latency_s": (0.0, 0.06),
     **{f"mocap_offset_{a}_m": (-0.05, 0.05) for a in "xyz"},
 }
-"""… and for each value parameter within these (in its own unit)."""
-SEARCH_POPULATION = 8
-"""Differential evolution's population per parameter."""
-SEARCH_GENERATIONS = 15
+"""… and for these within their ranges (a factor's, or a value's in its own unit). The mass is on the
+scales: ±30 % covers cables and a battery; a wider box lets the search trade mass against the servos."""
+SEARCH_POPULATION = 12
+"""CMA-ES's population (rollouts per generation; a multiple of the usual worker counts)."""
+SEARCH_GENERATIONS = 80
+"""At most; CMA-ES stops earlier when its own criteria say it has converged."""
+SEARCH_SIGMA = 0.3
+"""CMA-ES's initial step, as a fraction of the search box's side."""
+SEARCH_TOLERANCE = 1e-3
+"""CMA-ES stops when its steps shrink below this fraction of the box's side (0.3 % on a factor, 60 µs of
+latency): finer than the contact noise resolves; the local fit finishes from there."""
+INTERIOR_MARGIN = 1e-4
+"""A local fit starts this fraction of each bound's span inside it (10 µs of latency)."""
 DIFF_STEP = 0.05
 """Forward-difference step on a factor's log (5 %), large against MuJoCo's contact noise; a value
 parameter steps one unit (:data:`VALUE_STEP`)."""
@@ -273,7 +286,9 @@ class _Problem:
     def solve(self, x0: F64, max_nfev: int) -> Any:
         from scipy.optimize import least_squares  # heavy: only when fitting, not when the command line starts
 
-        x0 = np.clip(x0, self.low, self.high)
+        # strictly inside: from a point on a bound (the base twin's latency, 0) trf takes no step at all
+        margin = INTERIOR_MARGIN * (self.high - self.low)
+        x0 = np.clip(x0, self.low + margin, self.high - margin)
         return least_squares(
             self.fun, x0, jac=self.jac, bounds=(self.low, self.high), method="trf", x_scale="jac", max_nfev=max_nfev
         )
@@ -311,37 +326,39 @@ def search_bounds(space: Space) -> list[tuple[float, float]]:
     low, high = space.bounds()
     box = []
     for i, name in enumerate(space.names):
-        if space.multiplies(name):
-            lo, hi = -math.log(SEARCH_FACTOR), math.log(SEARCH_FACTOR)
-        else:
+        if name in SEARCH_RANGES or not space.multiplies(name):
             start = space.start[name]
-            a, b = SEARCH_VALUES.get(name, (start * 0.5, start * 1.5))
+            a, b = SEARCH_RANGES.get(name, (start * 0.5, start * 1.5))
             lo, hi = space.to_x({**space.start, name: a})[i], space.to_x({**space.start, name: b})[i]
+        else:
+            lo, hi = -math.log(SEARCH_FACTOR), math.log(SEARCH_FACTOR)
         box.append((max(lo, low[i]), min(hi, high[i])))
     return box
 
 
-def _global_start(problem: _Problem, space: Space) -> F64:
-    """Differential evolution's best point (the population of a generation evaluated side by side, through
-    ``problem``, whose count of rollouts includes them)."""
-    from scipy.optimize import differential_evolution
+def global_start(problem: _Problem, space: Space, x0: F64, *, seed: int = 0) -> F64:
+    """CMA-ES's best point over :func:`search_bounds`, from ``x0`` (``cma``, the reference implementation;
+    each generation's population evaluated side by side through ``problem``, whose count of rollouts
+    includes them). The search runs in the box scaled to the unit cube, so that one step size suits
+    every parameter."""
+    import cma  # only when fitting, not when the command line starts
 
-    def costs(population: F64) -> F64:
-        residual_sets = problem.evaluate_many([np.asarray(x) for x in population.T])
-        return np.array([0.5 * float(r @ r) for r in residual_sets])
-
-    result = differential_evolution(
-        costs,
-        search_bounds(space),
-        popsize=SEARCH_POPULATION,
-        maxiter=SEARCH_GENERATIONS,
-        vectorized=True,
-        updating="deferred",
-        polish=False,
-        seed=0,
-        tol=1e-3,
-    )
-    return np.asarray(result.x)
+    box = np.array(search_bounds(space))
+    low, side = box[:, 0], box[:, 1] - box[:, 0]
+    options = {
+        "bounds": [0.0, 1.0],
+        "popsize": SEARCH_POPULATION,
+        "maxiter": SEARCH_GENERATIONS,
+        "tolx": SEARCH_TOLERANCE,
+        "seed": seed + 1,  # cma reads 0 as "seed from the clock"
+        "verbose": -9,
+    }
+    strategy = cma.CMAEvolutionStrategy(list(np.clip((x0 - low) / side, 0.0, 1.0)), SEARCH_SIGMA, options)
+    while not strategy.stop():
+        unit_points = strategy.ask()
+        residual_sets = problem.evaluate_many([low + np.asarray(u) * side for u in unit_points])
+        strategy.tell(unit_points, [0.5 * float(r @ r) for r in residual_sets])
+    return np.asarray(low + np.asarray(strategy.result.xbest) * side)
 
 
 def fit_twin(
@@ -359,10 +376,9 @@ def fit_twin(
 
     Two phases: short local fits from every latency start (:func:`latency_starts`), run side by side
     on the pool's workers; then the best of them fitted to convergence, its Jacobian's rollouts in
-    parallel. ``search="global"`` replaces the first phase by a differential evolution
-    (``scipy.optimize.differential_evolution``, each generation's population evaluated at once on the
-    pool) over :func:`search_bounds`: for a twin far from the robot's, where a local fit from the base
-    twin ends in another basin."""
+    parallel. ``search="global"`` replaces the first phase by CMA-ES (:func:`global_start`, each
+    generation's population evaluated at once on the pool) over :func:`search_bounds`: for a twin far
+    from the robot's, where a local fit from the base twin ends in another basin."""
     began = time.perf_counter()
     space = parameter_space(names, base)
     x0 = space.to_x(space.start)
@@ -372,7 +388,7 @@ def fit_twin(
         start_cost = 0.5 * float(problem.fun(x0) @ problem.fun(x0))
         explored = 0  # rollouts of first-phase fits in the workers; ``problem`` counts its own
         if search == "global":
-            x0 = _global_start(problem, space)
+            x0 = global_start(problem, space, x0)
         elif len(starts) > 1:
             ends = list(run(_explore, [(tuple(float(v) for v in s), explore_iterations) for s in starts]))
             explored = sum(e[2] for e in ends)

@@ -39,7 +39,7 @@ def fitted(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, ob
     out = tmp / "fitted" / "twin.toml"
     done = run_cli(
         "identify", "twin", str(log), "--params", ",".join(TRUTH), "--out", str(out), "--json", str(tmp / "fit.json"),
-        "--save", str(tmp / "fit.rrd"), "--iterations", "30", "--workers", "2",
+        "--save", str(tmp / "fit.rrd"), "--iterations", "30", "--workers", "2", "--search", "local",
         timeout_s=600.0,
     )  # fmt: skip
     assert done.returncode == 0, done.stderr

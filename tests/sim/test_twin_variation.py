@@ -74,7 +74,7 @@ def test_a_command_latency_delays_the_motion_by_whole_physics_steps() -> None:
 
 
 def test_latency_splits_a_control_period_at_the_due_step() -> None:
-    twin = Twin(with_values(CAL, {"latency_s": 0.004}))  # 2 steps: due inside the next 5-step period
+    twin = Twin(with_values(CAL, {"latency_s": 0.002}))  # 2 steps: due inside the next 5-step period
     twin.reset(REST)
     goal = REST + 0.1
     twin.set_goal(goal)
@@ -162,3 +162,24 @@ def test_the_global_search_box_holds_the_base_twin_inside_the_fits_bounds() -> N
     latency = space.names.index("latency_s")
     top = space.from_x([box[latency][1] if n == "latency_s" else 0.0 for n in space.names])["latency_s"]
     assert top == pytest.approx(0.06)
+
+
+def test_the_global_search_finds_the_basin_a_local_fit_from_the_base_twin_misses() -> None:
+    from salamander_rt.identify.twin_fit import _Problem, global_start, parameter_space, search_bounds
+
+    space = parameter_space(("XL-320.stall", "XL-320.friction", "latency_s"), load_calibration())
+    truth = space.to_x({"XL-320.stall": 0.6, "XL-320.friction": 4.0, "latency_s": 0.025})
+    trap = space.to_x({"XL-320.stall": 0.9, "XL-320.friction": 0.8, "latency_s": 0.002})
+    width = 0.15 * np.ptp(np.array(search_bounds(space)), axis=1)
+
+    def residual(x: np.ndarray) -> np.ndarray:  # two wells: the truth's (cost 0), a trap's beside the start (cost 1)
+        near_truth, near_trap = (x - truth) / width, (x - trap) / width
+        if near_truth @ near_truth <= near_trap @ near_trap + 2.0:
+            return np.append(near_truth, 0.0)
+        return np.append(near_trap, np.sqrt(2.0))
+
+    problem = _Problem(space, lambda _, jobs: [residual(np.array(j)) for j in jobs])
+    start = space.to_x(space.start)
+    assert problem.solve(start, 40).cost == pytest.approx(1.0, abs=1e-3)  # the local fit ends in the trap
+    found = space.from_x(problem.solve(global_start(problem, space, start), 40).x)
+    assert found == pytest.approx({"XL-320.stall": 0.6, "XL-320.friction": 4.0, "latency_s": 0.025}, rel=1e-3)
