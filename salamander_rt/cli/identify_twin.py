@@ -35,7 +35,9 @@ def register(identify_sub: argparse._SubParsersAction[argparse.ArgumentParser]) 
         help=f"twin parameters to fit, comma-separated (default {','.join(DEFAULT_PARAMETERS)}; "
         "names: salamander_rt/config/variation.py)",
     )
-    twin.add_argument("--out", type=Path, required=True, metavar="twin.toml", help="the fitted twin")
+    twin.add_argument(
+        "--out", type=Path, required=True, metavar="twin.toml", help="the fitted twin (a folder: its twin.toml)"
+    )
     twin.add_argument("--json", type=Path, default=None, metavar="PATH", help="the full report as JSON")
     twin.add_argument("--save", type=Path, default=None, metavar="OUT.rrd", help="robot, twin before and after")
     twin.add_argument("--iterations", type=int, default=25, metavar="N", help="optimiser evaluations (default 25)")
@@ -107,6 +109,12 @@ def print_report(fit: TwinFit) -> None:
         print(f"    {joint:<16}{math.degrees(gap_before):7.2f}° → {math.degrees(gap_after):.2f}°")
 
 
+def twin_out(path: Path) -> Path:
+    """The twin file ``--out`` names: a directory that exists gets its ``twin.toml`` (checked before the
+    fit, which takes minutes, so that writing its result cannot fail on the path)."""
+    return path / "twin.toml" if path.is_dir() else path
+
+
 def cmd_identify_twin(args: argparse.Namespace) -> int:
     from salamander_rt.config.calibration import Calibration, load_calibration
     from salamander_rt.config.robot import load_robot
@@ -117,6 +125,7 @@ def cmd_identify_twin(args: argparse.Namespace) -> int:
     if args.iterations < 1:
         raise ConfigError("--iterations", str(args.iterations), "must be at least 1")
     pool = pool_spec(args)
+    out_path = twin_out(args.out)
     names = [n.strip() for n in args.params.split(",") if n.strip()]
     runs, robot_text = load_runs(args.runs)
     base = load_calibration(args.config)
@@ -138,7 +147,7 @@ def cmd_identify_twin(args: argparse.Namespace) -> int:
         "date": dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
         "base": str(base.twin.source),
     }
-    out = write_twin(args.out, base.twin, fitted, relative, provenance, robot_text or None)
+    out = write_twin(out_path, base.twin, fitted, relative, provenance, robot_text or None)
     print(f"wrote {out} (with the servo files it names beside it; --config {out.parent} or --twin-config {out})")
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

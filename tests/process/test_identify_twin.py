@@ -47,6 +47,13 @@ def fitted(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, ob
     return out, json.loads((tmp / "fit.json").read_text())
 
 
+def test_out_may_name_the_folder_of_the_twin_file(tmp_path: Path) -> None:
+    from salamander_rt.cli.identify_twin import twin_out
+
+    assert twin_out(tmp_path) == tmp_path / "twin.toml"
+    assert twin_out(tmp_path / "fitted" / "twin.toml") == tmp_path / "fitted" / "twin.toml"
+
+
 @pytest.mark.slow
 def test_the_fit_shrinks_the_gaps_by_four_fifths(fitted: tuple[Path, dict[str, object]]) -> None:
     _, report = fitted
