@@ -7,7 +7,8 @@
   uncertainty — each servo number with an identified ``std`` (``identify servo``) varies by ±2 std (at
   least ±5 %), a number without one (a datasheet value) by ±15 %; mass ±10 %, foot friction ±20 %,
   latency +0–10 ms; every twin parameter ``identify twin`` fitted (``[fit.std]`` of ``twin.toml``)
-  by ±2 of its std instead;
+  by ±2 of its std instead, and at least ±5 % (latency ±2 ms, a mocap offset ±5 mm): the fit's std
+  on walking runs is far smaller than what separates two fits of the same robot;
 - ``wide``: spans the datasheet servos and the published weak XL-320 (stall down to half, duty gain
   down to a quarter, armature up to 2.5 ×, friction up to 7 ×), mass ±25 %, foot friction 0.4–1.0 and
   latency 0–30 ms — for a policy that must hold on a robot nobody has identified yet;
@@ -46,6 +47,8 @@ PRESETS = ("identified", "wide")
 STD_SPAN = 2.0
 """An identified number varies by this many of its standard deviations either way."""
 MIN_RELATIVE = 0.05
+MIN_SPAN = {"latency_s": 0.002, **{f"mocap_offset_{a}_m": 0.005 for a in "xyz"}}
+"""The least span either way of a fitted value with no scale of its own (0 latency, 0 offset)."""
 UNIDENTIFIED_RELATIVE = 0.15
 
 
@@ -160,7 +163,8 @@ def identified(calibration: Calibration) -> Randomization:
             relative = min(max(MIN_RELATIVE, STD_SPAN * std), 0.9)
             ranges[name] = (1.0 - relative, 1.0 + relative)
         else:
-            value, span = found.get(twin), max(STD_SPAN * std, 1e-6)
+            value = found.get(twin)
+            span = max(STD_SPAN * std, MIN_RELATIVE * abs(value), MIN_SPAN.get(name, 1e-6))
             ranges[name] = (max(found.lower, value - span), min(found.upper, value + span))
     return Randomization("identified", ranges, MocapNoise(0.001, 0.005, 0.01, 0.2))
 

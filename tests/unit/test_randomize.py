@@ -101,3 +101,19 @@ def test_a_bad_file_is_refused_naming_the_key(
     assert str(file) in message or "bad.toml" in message
     for name in names:
         assert name in message, (name, message)
+
+
+def test_a_fitted_value_varies_at_least_by_its_floor_however_small_its_std(calibration: Calibration) -> None:
+    from dataclasses import replace
+
+    from salamander_rt.train.randomize import identified
+
+    tiny = {"foot_friction": 1.5e-4, "latency_s": 6e-6, "XL-320.stall": 2e-4, "mocap_offset_x_m": 1e-6}
+    twin = replace(calibration.twin, fit_std=tiny, foot_friction=0.656, command_latency_s=0.0235)
+    ranges = identified(Calibration(calibration.robot, twin)).ranges
+    assert ranges["foot_friction"] == pytest.approx((0.656 * 0.95, 0.656 * 1.05))
+    assert ranges["latency_s"] == pytest.approx((0.0215, 0.0255))
+    assert ranges["XL-320.stall"] == pytest.approx((0.95, 1.05))
+    assert ranges["mocap_offset_x_m"] == pytest.approx((-0.005, 0.005))
+    wide_std = replace(twin, fit_std={"foot_friction": 0.05})  # a std wider than the floor is kept
+    assert identified(Calibration(calibration.robot, wide_std)).ranges["foot_friction"] == pytest.approx((0.556, 0.756))
