@@ -74,7 +74,7 @@ def test_a_command_latency_delays_the_motion_by_whole_physics_steps() -> None:
 
 
 def test_latency_splits_a_control_period_at_the_due_step() -> None:
-    twin = Twin(with_values(CAL, {"latency_s": 0.002}))  # 2 steps: due inside the next 5-step period
+    twin = Twin(with_values(CAL, {"latency_s": 0.004}))  # 2 steps: due inside the next 5-step period
     twin.reset(REST)
     goal = REST + 0.1
     twin.set_goal(goal)
