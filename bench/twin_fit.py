@@ -105,8 +105,8 @@ def measure(quick: bool) -> Section:
 
     angle, displacement = shrink("angle_rms_mean_rad"), shrink("displacement_error_m")
     fitted = report["parameters"]
-    errors = {n: abs(fitted[n]["value"] - truth[n]) / truth[n] for n in names}
     signed = {n: (fitted[n]["value"] - truth[n]) / truth[n] for n in names}
+    errors = {n: abs(e) for n, e in signed.items()}
     separable = {pair["a"] for pair in report["correlated"]} | {pair["b"] for pair in report["correlated"]}
     recovered = all(errors[n] <= RECOVERY_GOAL or n in separable for n in names)
     label = f"{len(logs)} × {seconds:g} s HIL run{'s' if len(logs) > 1 else ''} ({', '.join(runs)} spine)"
