@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import argparse
 import json
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from salamander_rt.cli.common import add_config_option, positive_float
 from salamander_rt.cli.pool import add_pool_options, pool_spec
 from salamander_rt.config.calibration import Calibration, load_calibration
+from salamander_rt.core.assignments import parse_assignments
 from salamander_rt.core.errors import ConfigError, SalamanderError
 from salamander_rt.eval.methods import METHODS
 
@@ -64,6 +66,13 @@ def register(sub: Subparsers) -> None:
         metavar="FRACTION",
         help="share of --steps over which the randomisation widens from none to full (default 0.5)",
     )
+    train.add_argument(
+        "--init",
+        default=None,
+        metavar="MODEL.zip",
+        help="continue from a trained model (the .zip beside a training's .onnx) instead of a fresh one: a "
+        "fine-tune stage; {seed} in the path stands for each seed of --seeds",
+    )
     train.add_argument("--out", type=Path, required=True, metavar="FILE.onnx")
     add_config_option(train)
     train.add_argument("--eval-every", type=int, default=5000, metavar="N", help="learning-curve point every N steps")
@@ -81,6 +90,14 @@ def register(sub: Subparsers) -> None:
         default=[],
         metavar="TERM=WEIGHT",
         help="override a reward weight: forward, distance, lateral, control, healthy (docs/policy.md)",
+    )
+    train.add_argument(
+        "--sac",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="override a SAC hyperparameter of the paper's: batch_size, learning_starts, gamma, learning_rate, "
+        "ent_coef, tau (e.g. a lower learning_rate for a fine-tune with --init)",
     )
     train.set_defaults(func=cmd_train)
     ev = sub.add_parser("eval", help="the paper's evaluation: MDB, DY, ATB, success, 24 s displacement")
@@ -196,7 +213,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
 def cmd_train(args: argparse.Namespace) -> int:
     try:
-        from salamander_rt.train.sac import TrainConfig, train
+        from salamander_rt.train.sac import PAPER_SAC, TrainConfig, train
     except ImportError as exc:
         raise _missing_train_extra(exc) from exc
     if args.steps < 1:
@@ -220,7 +237,13 @@ def cmd_train(args: argparse.Namespace) -> int:
         validation_episodes=args.validation_episodes,
         randomization=randomization,
         randomize_ramp=args.randomize_ramp,
+        init=args.init,
+        sac=parse_assignments("--sac", args.sac, PAPER_SAC[9], "NAME=VALUE"),
     )
+    for seed in args.seeds if args.seeds is not None else [args.seed]:
+        init = replace(config, seed=seed).init_path()
+        if init is not None and not init.is_file():
+            raise ConfigError("--init", str(init), "no such file: give the .zip a training wrote beside its .onnx")
     if randomization is not None:
         print(f"randomising {describe(randomization)}")
     if args.seeds is not None:

@@ -38,18 +38,10 @@ class RewardWeights:
 
 def parse_weights(overrides: list[str]) -> RewardWeights:
     """``["lateral=20", ...]`` over the defaults; an unknown term or a non-number names the fix."""
-    from salamander_rt.core.errors import ConfigError
+    from salamander_rt.core.assignments import parse_assignments
 
     values = RewardWeights().as_dict()
-    for entry in overrides:
-        term, sep, text = entry.partition("=")
-        if not sep or term not in values:
-            raise ConfigError("--reward", entry, f"expected TERM=WEIGHT with TERM one of {', '.join(values)}")
-        try:
-            values[term] = float(text)
-        except ValueError:
-            raise ConfigError("--reward", entry, "the weight must be a number") from None
-    return RewardWeights(**values)
+    return RewardWeights(**{**values, **parse_assignments("--reward", overrides, values, "TERM=WEIGHT")})
 
 
 def step_reward(

@@ -29,6 +29,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from salamander_rt.config.calibration import Calibration
 from salamander_rt.control.observation import spec_hash
 from salamander_rt.control.sine import OffSpine
+from salamander_rt.core.errors import ConfigError
 from salamander_rt.eval.episode import Episode
 from salamander_rt.eval.methods import Method, make_method
 from salamander_rt.train.env import SalamanderEnv
@@ -97,6 +98,12 @@ class TrainConfig:
     randomize_ramp: float = 0.5
     """Share of the steps over which the randomisation widens from none to its full ranges (a
     curriculum: the gait is learned on the calibration's twin first); 0 = full from the first step."""
+    init: str | None = None
+    """A trained model (the ``.zip`` a training writes beside its ``.onnx``) to continue from instead
+    of a fresh network: a fine-tune stage (``--init``). ``{seed}`` in it stands for :attr:`seed`, so a
+    sweep continues every seed from its own model. Its networks, optimiser state and step count carry
+    over; its replay buffer does not (the first ``learning_starts`` steps refill it, with random actions),
+    and the hyperparameters are this config's."""
 
     def method_spec(self) -> Method:
         return make_method(self.method, joints=self.joints)
@@ -105,6 +112,10 @@ class TrainConfig:
         """The randomisation strength after ``steps`` environment steps (0 … 1, :attr:`randomize_ramp`)."""
         ramp = self.randomize_ramp * self.steps
         return 1.0 if ramp <= 0 else min(1.0, steps / ramp)
+
+    def init_path(self) -> Path | None:
+        """The model :attr:`init` names for this seed, if any."""
+        return None if self.init is None else Path(self.init.replace("{seed}", str(self.seed)))
 
     def hyperparameters(self) -> dict[str, float]:
         return {**PAPER_SAC[self.method_spec().joint_count], **self.sac}
@@ -240,6 +251,56 @@ class TrainResult:
     baseline_m: float
 
 
+class ContinuedSAC(SAC):
+    """SAC continued from a trained model: its warm-up (the first ``learning_starts`` steps, which refill
+    the empty replay buffer before any update) acts with the loaded policy, not with uniform random
+    actions. Random warm-up data, then updates from it at the paper's learning rate, undid the trained
+    policy in a fine-tune (validation 94 % → 0 % after 5 000 updates), and it took 10 000 more steps
+    to recover."""
+
+    def _sample_action(self, learning_starts: int, *args: Any, **kwargs: Any) -> Any:
+        return super()._sample_action(0, *args, **kwargs)
+
+
+def new_model(config: TrainConfig, env: SalamanderEnv) -> SAC:
+    """A fresh SAC model with the config's hyperparameters, or the one :attr:`TrainConfig.init` names,
+    continued with them. A model whose observation or action space is not ``env``'s is a
+    :class:`ConfigError` (a model trained for another spec or method)."""
+    hp = config.hyperparameters()
+    settings: dict[str, Any] = {
+        "batch_size": int(hp["batch_size"]),
+        "learning_starts": int(hp["learning_starts"]),
+        "gamma": hp["gamma"],
+        "ent_coef": hp["ent_coef"],
+        "tau": hp["tau"],
+        "buffer_size": max(config.steps, 1000),
+        "device": "cpu",
+    }
+    path = config.init_path()
+    if path is None:
+        return SAC(
+            "MlpPolicy",
+            env,
+            learning_rate=hp["learning_rate"],
+            policy_kwargs={"net_arch": list(config.net_arch)},
+            seed=config.seed,
+            verbose=0,
+            **settings,
+        )
+    rate = hp["learning_rate"]
+    try:
+        model = ContinuedSAC.load(
+            path, env=env, custom_objects={"learning_rate": rate, "lr_schedule": lambda _: rate}, **settings
+        )
+    except FileNotFoundError as exc:
+        raise ConfigError("--init", str(path), "no such file: give the .zip a training wrote beside its .onnx") from exc
+    except ValueError as exc:  # SB3: the saved model's spaces are not this env's
+        problem = f"{exc} — was it trained for another method or observation spec?"
+        raise ConfigError("--init", str(path), problem) from exc
+    model.set_random_seed(config.seed)
+    return model
+
+
 def train(calibration: Calibration, config: TrainConfig, out: Path, *, progress: bool = True) -> TrainResult:
     """Train with SAC, export ``out`` (ONNX + metadata), check the export; returns the curve."""
     torch.set_num_threads(1)
@@ -254,22 +315,7 @@ def train(calibration: Calibration, config: TrainConfig, out: Path, *, progress:
         randomization=config.randomization,
     )
     env.curriculum = config.curriculum_at(0)
-    hp = config.hyperparameters()
-    model = SAC(
-        "MlpPolicy",
-        env,
-        batch_size=int(hp["batch_size"]),
-        learning_starts=int(hp["learning_starts"]),
-        gamma=hp["gamma"],
-        learning_rate=hp["learning_rate"],
-        ent_coef=hp["ent_coef"],
-        tau=hp["tau"],
-        buffer_size=max(config.steps, 1000),
-        policy_kwargs={"net_arch": list(config.net_arch)},
-        seed=config.seed,
-        device="cpu",
-        verbose=0,
-    )
+    model = new_model(config, env)
     baseline = float(np.mean([walk_displacement_m(calibration, env, None, s) for s in CURVE_SEEDS]))
     out.parent.mkdir(parents=True, exist_ok=True)
     callback = CurveCallback(config, calibration, out, baseline)

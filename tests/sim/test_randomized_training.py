@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 from stable_baselines3 import SAC
 
 from salamander_rt.config.calibration import load_calibration
@@ -35,3 +36,28 @@ def test_the_callbacks_curriculum_reaches_the_training_episodes(tmp_path: Path) 
     for name, value in env.twin_values.items():
         low, high = randomization.ranges[name]
         assert low <= value <= high
+
+
+def test_a_continued_model_warms_up_with_its_own_policy(tmp_path: Path) -> None:
+    """A fine-tune (``--init``) refills its replay buffer with the loaded policy's actions, where a fresh
+    SAC model's warm-up draws uniform random ones."""
+    import torch
+
+    from salamander_rt.train.sac import ContinuedSAC, new_model
+
+    config = TrainConfig(steps=1000)
+    env = SalamanderEnv(CAL, config.method_spec(), policy_rate_hz=config.policy_rate_hz)
+    new_model(config, env).save(tmp_path / "base.zip")
+    model = new_model(TrainConfig(steps=1000, init=str(tmp_path / "base.zip")), env)
+    assert isinstance(model, ContinuedSAC) and model.learning_starts == 5000
+    obs, _ = env.reset(seed=1)
+    model._last_obs = obs[None, :]
+    torch.manual_seed(7)
+    warm_up, _ = model._sample_action(model.learning_starts)
+    torch.manual_seed(7)
+    policy, _ = model.predict(obs[None, :], deterministic=False)
+    assert np.array_equal(warm_up, policy)
+    fresh = new_model(config, env)
+    fresh._last_obs = obs[None, :]
+    torch.manual_seed(7)
+    assert not np.array_equal(fresh._sample_action(fresh.learning_starts)[0], policy)

@@ -62,6 +62,40 @@ def test_training_exports_a_checked_onnx_with_its_provenance(trained: Path) -> N
     assert trained.with_suffix(".curve.png").stat().st_size > 10_000
 
 
+def test_a_fine_tune_continues_from_the_model_it_is_given(trained: Path, tmp_path: Path) -> None:
+    """``--init`` loads the trained networks: 200 steps are all warm-up (no update before
+    ``learning_starts``), so the fine-tune exports exactly the policy it started from, where a fresh
+    network would act differently; ``{seed}`` picks the seed's model, and the start is recorded."""
+    import onnxruntime as ort
+
+    (tmp_path / "base.seed5.zip").write_bytes(trained.with_suffix(".zip").read_bytes())
+    out = tmp_path / "tuned.onnx"
+    common = ("--steps", "200", "--eval-every", "200", "--validation-episodes", "1", "--no-progress")
+    init = str(tmp_path / "base.seed{seed}.zip")
+    done = _cli("train", "spine", *common, "--seed", "5", "--init", init, "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    fresh = tmp_path / "fresh.onnx"
+    assert _cli("train", "spine", *common, "--seed", "5", "--out", str(fresh)).returncode == 0
+    obs = np.random.default_rng(0).uniform(-1, 1, (32, 39)).astype(np.float32)
+
+    def act(path: Path) -> np.ndarray:
+        return ort.InferenceSession(str(path), providers=["CPUExecutionProvider"]).run(None, {"obs": obs})[0]
+
+    assert np.allclose(act(out), act(trained), atol=1e-6)
+    assert not np.allclose(act(fresh), act(trained), atol=1e-3)
+    record = json.loads(out.with_suffix(".train.json").read_text())
+    assert record["training_config"]["init"] == init
+
+
+def test_a_fine_tune_refuses_a_model_of_another_method(trained: Path, tmp_path: Path) -> None:
+    done = _cli(
+        "train", "spine", "--method", "rl", "--joints", "8", "--steps", "200", "--no-progress",
+        "--init", str(trained.with_suffix(".zip")), "--out", str(tmp_path / "rl.onnx"),
+    )  # fmt: skip
+    assert done.returncode == 2
+    assert "--init" in done.stderr and "another method" in done.stderr and "Traceback" not in done.stderr
+
+
 def test_run_with_the_trained_policy_logs_its_provenance(trained: Path, tmp_path: Path) -> None:
     done = _cli("run", "--spine", "policy", "--policy", str(trained), "--duration", "3", "--log", str(tmp_path))
     assert done.returncode == 0, done.stderr
