@@ -370,15 +370,16 @@ def fit_twin(
     max_iterations: int = 25,
     explore_iterations: int = EXPLORE_NFEV,
     latency_periods: int = LATENCY_PERIODS,
-    search: Literal["local", "global"] = "local",
+    search: Literal["local", "global"] = "global",
 ) -> TwinFit:
     """Fit ``names`` to ``runs`` starting from the ``base`` calibration's twin.
 
-    Two phases: short local fits from every latency start (:func:`latency_starts`), run side by side
-    on the pool's workers; then the best of them fitted to convergence, its Jacobian's rollouts in
-    parallel. ``search="global"`` replaces the first phase by CMA-ES (:func:`global_start`, each
-    generation's population evaluated at once on the pool) over :func:`search_bounds`: for a twin far
-    from the robot's, where a local fit from the base twin ends in another basin."""
+    Two phases: a search, then its best point fitted to convergence, the Jacobian's rollouts in
+    parallel on the pool's workers. The search (``search="global"``, the default and the CLI's) is
+    CMA-ES (:func:`global_start`, each generation's population evaluated at once on the pool) over
+    :func:`search_bounds`: a twin far from the robot's has basins a local fit from the base twin ends
+    in. ``search="local"`` (a twin already close) runs short local fits from every latency start
+    (:func:`latency_starts`) side by side instead."""
     began = time.perf_counter()
     space = parameter_space(names, base)
     x0 = space.to_x(space.start)

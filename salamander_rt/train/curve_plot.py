@@ -3,10 +3,19 @@ training wall time."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 
-def plot_curve(rows: list[dict[str, float]], path: Path, *, title: str, goal_ratio: float = 1.3) -> None:
+def plot_curve(
+    rows: list[dict[str, float]],
+    path: Path,
+    *,
+    title: str,
+    goal_ratio: float = 1.3,
+    marks: Sequence[tuple[float, str]] = (),
+) -> None:
+    """``marks``: (wall time in s, label) of vertical lines, e.g. where a fine-tune stage starts."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -17,6 +26,18 @@ def plot_curve(rows: list[dict[str, float]], path: Path, *, title: str, goal_rat
     ax.plot(minutes, [r["ratio"] for r in rows], marker="o", label="24 s displacement / Hildebrand")
     ax.axhline(goal_ratio, color="tab:red", linestyle="--", label=f"{goal_ratio:g}× goal")
     ax.axhline(1.0, color="grey", linewidth=0.8)
+    for wall_s, label in marks:
+        ax.axvline(wall_s / 60.0, color="tab:purple", linestyle=":", linewidth=1.2)
+        ax.annotate(
+            label,
+            (wall_s / 60.0, 0.55),
+            xycoords=("data", "axes fraction"),
+            xytext=(-4, 0),
+            textcoords="offset points",
+            ha="right",
+            fontsize=7,
+            color="tab:purple",
+        )
     for r, m in zip(rows, minutes, strict=True):
         ax.annotate(
             f"{int(r['steps'] / 1000)}k", (m, r["ratio"]), textcoords="offset points", xytext=(0, 6), fontsize=7
