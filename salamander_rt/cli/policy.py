@@ -116,6 +116,14 @@ def register(sub: Subparsers) -> None:
     )
     ev.add_argument("--episodes", type=int, default=20, metavar="N", help="episodes per seed (default 20)")
     ev.add_argument("--seeds", type=int, default=5, metavar="K", help="seeds (default 5)")
+    ev.add_argument(
+        "--first-seed",
+        type=int,
+        default=0,
+        metavar="S",
+        help="seeds S … S+K-1 (default 0): other initial states, e.g. to choose between policies on walks "
+        "the reported tables (from 0) never saw",
+    )
     ev.add_argument("--terrain", default="flat", choices=("flat", "easy", "hard"))
     add_pool_options(ev, "episodes")
     ev.add_argument(
@@ -176,6 +184,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
     if args.episodes < 1 or args.seeds < 1:
         raise SalamanderError("--episodes and --seeds must be at least 1")
+    if args.first_seed < 0:
+        raise ConfigError("--first-seed", str(args.first_seed), "must be 0 or more (the reported tables use 0)")
     pool = pool_spec(args)
     specs = parse_eval_specs(args.method, args.policy)
     variants = None
@@ -193,6 +203,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
             specs,
             episodes=args.episodes,
             seeds=args.seeds,
+            first_seed=args.first_seed,
             terrain=args.terrain,
             pool=pool,
             variants=variants,

@@ -204,6 +204,7 @@ def evaluate(
     *,
     episodes: int,
     seeds: int,
+    first_seed: int = 0,
     terrain: str = "flat",
     pool: PoolSpec | None = None,
     budget_s: float = 60.0,
@@ -213,7 +214,8 @@ def evaluate(
 ) -> Iterator[EpisodeResult]:
     """Every (variant, method, seed, episode) on the pool (in this process by default); results in job
     order. ``variants`` maps names to calibrations (default: the one of ``config_path`` as
-    ``default``)."""
+    ``default``). The seeds are ``first_seed … first_seed + seeds − 1``: another ``first_seed`` walks
+    other initial states (a validation the reported seeds never saw)."""
     variants = variants or {DEFAULT_VARIANT: load_calibration(config_path)}
     for calibration in variants.values():  # a bad policy is refused here, with its message, before any worker
         for spec in specs:
@@ -225,7 +227,7 @@ def evaluate(
         EpisodeJob(variant, spec.method, seed, episode, budget_s)
         for variant in variants
         for spec in specs
-        for seed in range(seeds)
+        for seed in range(first_seed, first_seed + seeds)
         for episode in range(episodes)
     ]
     with worker_pool(pool or PoolSpec(), _init_worker, (variants, terrain, specs, policies)) as run:

@@ -116,6 +116,20 @@ def test_run_refuses_a_bad_policy_before_anything_moves(tmp_path: Path) -> None:
     assert not (tmp_path / "logs").exists()  # nothing logged, nothing energised
 
 
+def test_eval_first_seed_walks_other_initial_states_than_the_reported_seeds() -> None:
+    """``--first-seed``: seeds S … S+K−1, so a validation walks states the tables (from 0) never saw;
+    the same seed walks the same episode whichever range it is in."""
+    from salamander_rt.eval.harness import EvalSpec, evaluate
+
+    def walks(seeds: int, first_seed: int) -> dict[int, float]:
+        found = evaluate((EvalSpec("hybrid-sine"),), episodes=1, seeds=seeds, first_seed=first_seed, budget_s=2.0)
+        return {r.seed: r.dy_m for r in found}
+
+    shifted, reported = walks(2, 1), walks(2, 0)
+    assert sorted(shifted) == [1, 2] and sorted(reported) == [0, 1]
+    assert shifted[1] == reported[1] and shifted[2] != reported[0]
+
+
 def test_eval_harness_writes_tables_and_plots_from_worker_processes(tmp_path: Path) -> None:
     out = tmp_path / "eval"
     done = _cli(
