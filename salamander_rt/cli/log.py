@@ -52,6 +52,8 @@ def print_report(report: LogReport) -> None:
     state = "finished" if report.finished else "NOT finished (crash?) - recovered by a streaming read"
     print(f"{report.path}: {state}")
     print(f"  duration {report.duration_s:.2f} s, {report.messages} messages, {report.dropped} dropped records")
+    if report.implausible_times:
+        print(f"  {report.implausible_times} damaged messages skipped (a log time past the year 2262)")
     print(f"  {'topic':<24}{'type':<38}{'count':>8}{'rate Hz':>9}{'max gap s':>11}")
     for t in report.topics:
         print(f"  {t.topic:<24}{t.datatype:<38}{t.count:>8}{t.rate_hz:>9.1f}{t.max_gap_s:>11.3f}")

@@ -31,6 +31,11 @@ class TopicInfo:
     max_gap_s: float
 
 
+LATEST_LOG_TIME_NS = int(np.iinfo(np.int64).max)
+"""MCAP stores log times as uint64 ns; one past this (after the year 2262) is a damaged record, and
+would not fit the int64 arrays the report computes with."""
+
+
 @dataclass
 class LogReport:
     finished: bool
@@ -43,6 +48,8 @@ class LogReport:
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     tick_times: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     """Log times (ns) of every ``/joint_states`` message, sorted."""
+    implausible_times: int = 0
+    """Messages skipped because their log time is past :data:`LATEST_LOG_TIME_NS`: damaged records."""
 
     @property
     def ticks(self) -> int:
@@ -101,6 +108,9 @@ def inspect_log(path: Path) -> LogReport:
         reader = NonSeekingReader(f)
         try:
             for schema, channel, message in reader.iter_messages(log_time_order=False):
+                if message.log_time > LATEST_LOG_TIME_NS:  # a damaged record (MCAP's uint64), not a time
+                    report.implausible_times += 1
+                    continue
                 times.setdefault(channel.topic, []).append(message.log_time)
                 types[channel.topic] = schema.name if schema else ""
         except Exception:

@@ -68,6 +68,24 @@ def good_log(tmp_path_factory: pytest.TempPathFactory) -> bytes:
     return spec.path.read_bytes()
 
 
+def test_a_log_time_past_int64_is_a_damaged_message_not_a_crash(tmp_path: Path) -> None:
+    """MCAP log times are uint64; hypothesis found a damaged log whose byte flip gave one message a time
+    past 2⁶³ ns, and ``log info`` raised OverflowError on it. Such a message is skipped and counted."""
+    from mcap.writer import Writer
+
+    path = tmp_path / "late.mcap"
+    with path.open("wb") as f:
+        writer = Writer(f)
+        writer.start()
+        schema = writer.register_schema("std_msgs/msg/String", "ros2msg", b"string data")
+        channel = writer.register_channel("/joint_states", "cdr", schema)
+        for i, log_time in enumerate([10_000_000, 20_000_000, 2**63 + 5, 30_000_000]):
+            writer.add_message(channel, log_time=log_time, data=b"\x00" * 8, publish_time=log_time, sequence=i)
+        writer.finish()
+    report = inspect_set([path])
+    assert report.ticks == 3 and report.files[0].implausible_times == 1
+
+
 @settings(max_examples=MCAP_EXAMPLES, deadline=None, suppress_health_check=[FUZZ])
 @given(
     cut=st.floats(0.0, 1.0),
