@@ -15,13 +15,12 @@ import json
 import re
 from pathlib import Path
 
-import numpy as np
 from stable_baselines3 import SAC
 
 from salamander_rt.config.calibration import load_calibration
 from salamander_rt.eval.methods import make_method
 from salamander_rt.train.env import SalamanderEnv
-from salamander_rt.train.export import check_export, export_onnx
+from salamander_rt.train.sac import export_checked
 
 
 def main() -> None:
@@ -39,10 +38,7 @@ def main() -> None:
     env = SalamanderEnv(load_calibration(), make_method(record["method"], joints=record["joints"]))
     model = SAC.load(args.checkpoint, env=env, device="cpu")
     metadata = {**record, "selected_step": int(found.group(1)), "selection": args.why}
-    export_onnx(model, args.out, metadata)
-    probe = np.stack([env.observation_space.sample() * 0.5 for _ in range(64)] + [env.reset(seed=1)[0]])
-    error = check_export(model, args.out, probe.astype(np.float32))
-    args.out.with_suffix(".train.json").write_text(json.dumps({**metadata, "export_error_rad": error}, indent=2))
+    error = export_checked(model, env, args.out, metadata)
     print(f"wrote {args.out} (step {metadata['selected_step']}), export error {error:.2g} rad")
 
 

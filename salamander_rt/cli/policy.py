@@ -224,7 +224,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
 def cmd_train(args: argparse.Namespace) -> int:
     try:
-        from salamander_rt.train.sac import PAPER_SAC, TrainConfig, train
+        from salamander_rt.train.sac import INIT_MISSING, PAPER_SAC, TrainConfig, train
     except ImportError as exc:
         raise _missing_train_extra(exc) from exc
     if args.steps < 1:
@@ -254,7 +254,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     for seed in args.seeds if args.seeds is not None else [args.seed]:
         init = replace(config, seed=seed).init_path()
         if init is not None and not init.is_file():
-            raise ConfigError("--init", str(init), "no such file: give the .zip a training wrote beside its .onnx")
+            raise ConfigError("--init", str(init), INIT_MISSING)
     if randomization is not None:
         print(f"randomising {describe(randomization)}")
     if args.seeds is not None:

@@ -101,9 +101,10 @@ class TrainConfig:
     init: str | None = None
     """A trained model (the ``.zip`` a training writes beside its ``.onnx``) to continue from instead
     of a fresh network: a fine-tune stage (``--init``). ``{seed}`` in it stands for :attr:`seed`, so a
-    sweep continues every seed from its own model. Its networks, optimiser state and step count carry
-    over; its replay buffer does not (the first ``learning_starts`` steps refill it, with random actions),
-    and the hyperparameters are this config's."""
+    sweep continues every seed from its own model. Its networks and optimiser state carry over; its
+    replay buffer does not (the first ``learning_starts`` steps refill it with the loaded policy's own
+    actions, :class:`ContinuedSAC`); the step count starts again at 0, and the hyperparameters are
+    this config's."""
 
     def method_spec(self) -> Method:
         return make_method(self.method, joints=self.joints)
@@ -251,6 +252,10 @@ class TrainResult:
     baseline_m: float
 
 
+INIT_MISSING = "no such file: give the .zip a training wrote beside its .onnx"
+"""What ``--init`` says of a model file that is not there (the CLI checks every seed's before training)."""
+
+
 class ContinuedSAC(SAC):
     """SAC continued from a trained model: its warm-up (the first ``learning_starts`` steps, which refill
     the empty replay buffer before any update) acts with the loaded policy, not with uniform random
@@ -293,12 +298,22 @@ def new_model(config: TrainConfig, env: SalamanderEnv) -> SAC:
             path, env=env, custom_objects={"learning_rate": rate, "lr_schedule": lambda _: rate}, **settings
         )
     except FileNotFoundError as exc:
-        raise ConfigError("--init", str(path), "no such file: give the .zip a training wrote beside its .onnx") from exc
+        raise ConfigError("--init", str(path), INIT_MISSING) from exc
     except ValueError as exc:  # SB3: the saved model's spaces are not this env's
         problem = f"{exc} — was it trained for another method or observation spec?"
         raise ConfigError("--init", str(path), problem) from exc
     model.set_random_seed(config.seed)
     return model
+
+
+def export_checked(model: SAC, env: SalamanderEnv, out: Path, metadata: dict[str, object]) -> float:
+    """Export ``model`` to ``out`` with ``metadata``, check the ONNX against ``predict`` on 65 observations
+    (raises past the tolerance), and write ``<out>.train.json``; returns the largest difference (rad)."""
+    export_onnx(model, out, metadata)
+    probe = np.stack([env.observation_space.sample() * 0.5 for _ in range(64)] + [env.reset(seed=1)[0]])
+    error = check_export(model, out, probe.astype(np.float32))
+    out.with_suffix(".train.json").write_text(json.dumps({**metadata, "export_error_rad": error}, indent=2))
+    return error
 
 
 def train(calibration: Calibration, config: TrainConfig, out: Path, *, progress: bool = True) -> TrainResult:
@@ -341,12 +356,7 @@ def train(calibration: Calibration, config: TrainConfig, out: Path, *, progress:
         "selected_step": callback.best_step if callback.best is not None else config.steps,
         "evaluation": {},
     }
-    export_onnx(model, out, metadata)
-    probe = np.stack([env.observation_space.sample() * 0.5 for _ in range(64)] + [env.reset(seed=1)[0]]).astype(
-        np.float32
-    )
-    error = check_export(model, out, probe)
+    error = export_checked(model, env, out, metadata)
     model.save(out.with_suffix(".zip"))
-    out.with_suffix(".train.json").write_text(json.dumps({**metadata, "export_error_rad": error}, indent=2))
     env.close()
     return TrainResult(out, wall_s, error, callback.rows, baseline)
