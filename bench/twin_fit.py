@@ -6,8 +6,9 @@ stall torque × 0.6 (servo strength −40 %), duty gain × 0.4, gear friction ×
 and 20 ms command latency. Two 24 s runs are logged through the real dynamixel-sdk with NatNet mocap
 (sine spine and policy spine; quick: one 8 s sine run); ``salamander-rt identify twin`` fits its
 default parameters to them from ``calibration/`` (the defaults). Goals: the mean RMS joint-angle gap
-and the forward displacement error each shrink by ≥ 80 %, and each perturbed parameter comes back
-within 15 % (or the fit's correlations say which ones such runs cannot separate).
+and the forward displacement error each shrink by ≥ 80 %, and each parameter comes back within 15 %, or
+the fit's own uncertainty says such runs cannot pin it (called not determined, or one of a pair named not
+separable) *and* its 2 std reach the truth: a flag that the error would prove wrong does not count.
 
 The HIL pipeline (the host's write on the bus, the pty, the emulator's real-time stepping) has a
 command-to-motion latency of its own that the twin does not model, so the latency such runs hold is
@@ -107,8 +108,10 @@ def measure(quick: bool) -> Section:
     fitted = report["parameters"]
     signed = {n: (fitted[n]["value"] - truth[n]) / truth[n] for n in names}
     errors = {n: abs(e) for n, e in signed.items()}
-    separable = {pair["a"] for pair in report["correlated"]} | {pair["b"] for pair in report["correlated"]}
-    recovered = all(errors[n] <= RECOVERY_GOAL or n in separable for n in names)
+    inseparable = {pair["a"] for pair in report["correlated"]} | {pair["b"] for pair in report["correlated"]}
+    flagged = {n for n in names if not fitted[n]["determined"]} | inseparable
+    covered = {n for n in names if abs(fitted[n]["value"] - truth[n]) <= 2.0 * fitted[n]["std"]}
+    recovered = all(errors[n] <= RECOVERY_GOAL or (n in flagged and n in covered) for n in names)
     label = f"{len(logs)} × {seconds:g} s HIL run{'s' if len(logs) > 1 else ''} ({', '.join(runs)} spine)"
     gap = Row(
         "twin fit: gap shrinkage",
@@ -126,11 +129,16 @@ def measure(quick: bool) -> Section:
         "truth: " + ", ".join(f"{n} {truth[n]:.3g}" for n in names) + f" (latency: 20 ms + the pipeline's "
         f"{1000 * pipeline_s:.1f} ms, fitted on the unperturbed emulator)",
         f"worst {100 * max(errors.values()):.0f} %",
-        f"each within {100 * RECOVERY_GOAL:.0f} % (or named not separable)",
+        f"each within {100 * RECOVERY_GOAL:.0f} % (or flagged by the fit, truth within 2 std)",
         recovered,
-        ("not separable: " + "; ".join(f"{p['a']}/{p['b']} r={p['r']:+.2f}" for p in report["correlated"]))
-        if report["correlated"]
-        else "every pair separable (|r| < 0.9)",
+        "; ".join(
+            [
+                "not determined: " + (", ".join(n for n in names if not fitted[n]["determined"]) or "none"),
+                "not separable: "
+                + (", ".join(f"{p['a']}/{p['b']} r={p['r']:+.2f}" for p in report["correlated"]) or "none"),
+                "truth outside 2 std: " + (", ".join(n for n in names if n not in covered) or "none"),
+            ]
+        ),
     )
     return Section("twin fit", rows=[gap, recovery])
 

@@ -49,6 +49,13 @@ def register(identify_sub: argparse._SubParsersAction[argparse.ArgumentParser]) 
         "far from the robot's); local: short local fits from whole-period latencies, then the best "
         "(quicker, for a twin already close)",
     )
+    twin.add_argument(
+        "--jackknife",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="with two runs or more, fit once more without each run (the whole fit each time, about one "
+        "fit's time per run) for an uncertainty that sees the runs disagree (default: on)",
+    )
     add_pool_options(twin, "rollouts of the Jacobian")
     add_config_option(twin)
     twin.set_defaults(func=cmd_identify_twin)
@@ -88,17 +95,33 @@ def _gap_line(name: str, before: GapMetrics, after: GapMetrics) -> str:
 
 
 def print_report(fit: TwinFit) -> None:
+    from salamander_rt.identify.twin_fit import DETERMINED
+
     names = fit.space.names
     print(
         f"fitted {len(names)} parameters in {fit.seconds:.0f} s ({fit.evaluations} rollouts); "
         f"cost {fit.cost_start:.4g} → {fit.cost:.4g}"
     )
-    print(f"  {'parameter':<20}{'start':>10}{'fitted':>12}{'± std':>10}")
+    header = f"  {'parameter':<20}{'start':>10}{'fitted':>12}{'± std':>10}{'2 std':>8}{'Jacobian':>10}{'jackknife':>11}"
+    print(header)
     for name in names:
         kind = "×" if fit.space.multiplies(name) else ""
-        print(f"  {name:<20}{fit.space.start[name]:>10.4g}{fit.values[name]:>11.4g}{kind:1}{fit.std[name]:>10.2g}")
+        line = f"  {name:<20}{fit.space.start[name]:>10.4g}{fit.values[name]:>11.4g}{kind:1}{fit.std[name]:>10.2g}"
+        line += f"{200 * fit.relative_std(name):>7.0f}%{fit.std_jacobian.get(name, math.nan):>10.2g}"
+        line += f"{fit.std_jackknife.get(name, math.nan):>11.2g}"
+        print(line)
+    for run_name, values in fit.without.items():
+        print(f"  fitted without {run_name}: " + ", ".join(f"{n} {v:.4g}" for n, v in values.items()))
     for a, b, r in fit.correlated_pairs():
         print(f"  not separable by these runs: {a} and {b} (correlation {r:+.2f})")
+    if undetermined := fit.undetermined():
+        print(
+            f"  not determined by these runs (2 std > {100 * DETERMINED:.0f} % of the value): "
+            f"{', '.join(undetermined)}; more runs, or runs that exercise them (heavier load, faster moves), "
+            "would pin them"
+        )
+    if not fit.without:
+        print("  std: the Jacobian's alone (one run, or --no-jackknife); it misses noise that looks like a parameter")
     print("gap per run (before → after):")
     for run_name, before, after in zip(fit.run_names, fit.before, fit.after, strict=True):
         print(_gap_line(run_name, before, after))
@@ -136,7 +159,9 @@ def cmd_identify_twin(args: argparse.Namespace) -> int:
             (Path(tmp) / "robot.toml").write_text(robot_text, encoding="utf-8")
             base = Calibration(load_robot(Path(tmp) / "robot.toml"), base.twin)
     print(f"fitting {', '.join(names)} to {len(runs)} run(s) from {base.twin.source}, {pool.describe()} ...")
-    fit = fit_twin(base, runs, names, pool=pool, max_iterations=args.iterations, search=args.search)
+    fit = fit_twin(
+        base, runs, names, pool=pool, max_iterations=args.iterations, search=args.search, jackknife=args.jackknife
+    )
     print_report(fit)
     fitted = with_values(base, fit.values).twin
     relative = {n: (fit.std[n] / fit.values[n] if fit.space.multiplies(n) else fit.std[n]) for n in fit.space.names}

@@ -17,14 +17,32 @@ box around the base twin (:func:`search_bounds`, each generation's rollouts side
 pool); or (``"local"``, for a twin already close) short local fits from latency 0, 1, … 5 periods.
 The best point is then fitted to convergence.
 
-Uncertainty: ``cov = s² (JᵀJ)⁻¹`` at the optimum, ``s² = 2·cost/(m − n)``, inflated by the residuals'
-integrated autocorrelation time (samples of a time series are not independent). The correlation
-matrix names the parameters such runs cannot separate (``|r| ≥ 0.9``): their sum or ratio is fitted,
-each alone is not.
+Uncertainty, two ways, the larger kept as each parameter's ``std``:
+
+- **Jacobian**: ``cov = s² (JᵀJ)⁻¹`` at the optimum, ``s² = 2·cost/(m − n)``, inflated by the
+  residuals' integrated autocorrelation time (samples of a time series are not independent). It sees
+  noise that the parameters cannot explain, and misses noise that looks like a parameter change: a
+  run's timing jitter (the host, the bus, the robot's own clock) moves the joints the way a slower servo
+  or a longer latency would, the fit takes it for one, and the residual left at the optimum does not
+  show it. Measured on the emulator as the robot (docs/results.md, "Twin fit"): the Jacobian's std was
+  0.01–0.5 %, the spread of the fits from one data set to the next ±15 %.
+- **jackknife over the runs** (two or more runs; :data:`JACKKNIFE`): the whole fit, search included,
+  repeated without each run in turn, and ``std² = (G − 1)/G · Σ (θ_g − θ̂)²`` about the fit ``θ̂`` of all
+  G runs. That is the jackknife's variance plus ``(G − 1)(θ̄ − θ̂)²`` (for two runs its squared bias
+  estimate): a fit that moves when a run is left out is not pinned by the runs, even when the refits
+  agree with each other (two single-run fits that meet at the same wrong corner). This is what sees
+  the jitter. A local refit from the optimum does not do: on the bumpy cost it stays where it starts.
+  With two runs the figure rests on two refits: rough, and on the cautious side (each refit has half
+  the data).
+
+The correlation matrix (Jacobian) names the parameters such runs cannot separate (``|r| ≥ 0.9``): their
+sum or ratio is fitted, each alone is not. A parameter whose ``2 std`` is more than :data:`DETERMINED`
+of its value is called not determined by the runs.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -57,6 +75,14 @@ LOAD_SCALE = 0.05
 TRACK_SCALE_M = 0.01
 TRACK_EVERY_TICKS = 5
 CORRELATED = 0.9
+DETERMINED = 0.15
+"""A parameter whose ``2 std`` (95 %) exceeds this fraction of its value is not determined by the runs
+(:meth:`TwinFit.relative_std`)."""
+VALUE_FLOOR = {"latency_s": 0.01, "foot_friction": 0.1}
+"""The value a value parameter's std is judged against when its own is smaller: one control period of
+latency, a tenth of friction coefficient (others: 1 cm, the mocap offsets)."""
+JACKKNIFE = True
+"""Whether :func:`fit_twin` runs the jackknife over the runs by default (it costs one fit per run)."""
 VALUE_STEP = {"foot_friction": 0.05, "latency_s": 0.002}
 """The forward-difference step of each = parameter and its unit in the optimiser (others: 5 mm, the
 mocap offsets); a factor's coordinate is its log, stepped by :data:`DIFF_STEP`."""
@@ -153,16 +179,21 @@ def parameter_space(names: Sequence[str], base: Calibration) -> Space:
     return Space(tuple(names), start)
 
 
-def residuals(real: RunSeries, sim: RunSeries) -> F64:
-    """The weighted residual vector of one run (see the module docstring)."""
-    angle = ((real.position_rad - sim.position_rad) / ANGLE_SCALE_RAD).ravel()
-    load = ((real.load - sim.load) / LOAD_SCALE).ravel()
+def residual_parts(real: RunSeries, sim: RunSeries) -> list[F64]:
+    """One run's weighted residuals, per group (angles, loads, torso track), each time × channel."""
+    angle = (real.position_rad - sim.position_rad) / ANGLE_SCALE_RAD
+    load = (real.load - sim.load) / LOAD_SCALE
     parts = [angle / math.sqrt(angle.size), load / math.sqrt(load.size)]
     if real.torso_time_s.size:
         real_m, _ = real.torso_at_ticks(sim.torso_m[0])
-        track = ((real_m - sim.torso_m)[::TRACK_EVERY_TICKS] / TRACK_SCALE_M).ravel()
+        track = (real_m - sim.torso_m)[::TRACK_EVERY_TICKS] / TRACK_SCALE_M
         parts.append(track / math.sqrt(track.size))
-    return np.concatenate(parts)
+    return parts
+
+
+def residuals(real: RunSeries, sim: RunSeries) -> F64:
+    """The weighted residual vector of one run (see the module docstring)."""
+    return np.concatenate([p.ravel() for p in residual_parts(real, sim)])
 
 
 class _State:
@@ -180,16 +211,21 @@ def replay(base: Calibration, runs: Sequence[Run], values: dict[str, float]) -> 
     return [simulate_open_loop(r.real, calibration, locked=r.locked, ground=r.ground) for r in runs]
 
 
-def _evaluate(x: tuple[float, ...]) -> F64:
+def _evaluate(x: tuple[float, ...], active: tuple[int, ...] | None = None) -> F64:
+    """The residuals of the runs (of those numbered ``active``, if given) at ``x``."""
     base, space = _State.base, _State.space
     assert base is not None and space is not None, "worker not initialised"
-    sims = replay(base, _State.runs, space.from_x(x))
-    return np.concatenate([residuals(r.real, s) for r, s in zip(_State.runs, sims, strict=True)])
+    runs = _State.runs if active is None else [_State.runs[i] for i in active]
+    sims = replay(base, runs, space.from_x(x))
+    return np.concatenate([residuals(r.real, s) for r, s in zip(runs, sims, strict=True)])
 
 
 def autocorrelation_time(r: F64, max_lag: int = 200) -> float:
-    """Integrated autocorrelation time of a residual series (1 for white noise), summed up to the first
-    non-positive autocorrelation."""
+    """Integrated autocorrelation time (samples; 1 for white noise) of residuals over time: a series, or
+    the mean over the columns of a time × channel array; each sum runs up to the first non-positive
+    autocorrelation."""
+    if r.ndim == 2:
+        return float(np.mean([autocorrelation_time(column, max_lag) for column in r.T]))
     r = r - r.mean()
     var = float(r @ r)
     if var == 0.0:
@@ -209,6 +245,7 @@ class TwinFit:
     values: dict[str, float]
     """Fitted: factors relative to the base twin, values absolute."""
     std: dict[str, float]
+    """The larger of the two estimates below, per parameter."""
     correlation: F64
     cost_start: float
     cost: float
@@ -217,6 +254,23 @@ class TwinFit:
     before: list[GapMetrics] = field(default_factory=list)
     after: list[GapMetrics] = field(default_factory=list)
     run_names: list[str] = field(default_factory=list)
+    std_jacobian: dict[str, float] = field(default_factory=dict)
+    std_jackknife: dict[str, float] = field(default_factory=dict)
+    """Empty when the jackknife did not run (one run, or turned off)."""
+    without: dict[str, dict[str, float]] = field(default_factory=dict)
+    """The jackknife's refits: the values fitted without each run (by the run's name)."""
+
+    def relative_std(self, name: str) -> float:
+        """``std`` as a fraction of the value (of :data:`VALUE_FLOOR` when a value parameter's value is
+        smaller: a latency of 0 ± 0.2 ms is determined)."""
+        scale = abs(self.values[name])
+        if not self.space.multiplies(name):
+            scale = max(scale, VALUE_FLOOR.get(name, 0.01))
+        return self.std[name] / scale
+
+    def undetermined(self) -> list[str]:
+        """The parameters whose ``2 std`` exceeds :data:`DETERMINED` of their value."""
+        return [n for n in self.space.names if 2.0 * self.relative_std(n) > DETERMINED]
 
     def correlated_pairs(self) -> list[tuple[str, str, float]]:
         names = self.space.names
@@ -234,11 +288,15 @@ class TwinFit:
                     "start": self.space.start[n],
                     "value": self.values[n],
                     "std": self.std[n],
+                    "std_jacobian": self.std_jacobian.get(n),
+                    "std_jackknife": self.std_jackknife.get(n),
+                    "determined": n not in self.undetermined(),
                     "kind": "factor" if self.space.multiplies(n) else "value",
                 }
                 for n in self.space.names
             },
             "correlated": [{"a": a, "b": b, "r": r} for a, b, r in self.correlated_pairs()],
+            "without": self.without,
             "cost_start": self.cost_start,
             "cost": self.cost,
             "evaluations": self.evaluations,
@@ -254,9 +312,17 @@ class _Problem:
     """Residuals and their forward-difference Jacobian over some way of evaluating many points (a pool's
     ordered map, or one process's), with a cache (least squares asks for the same point twice)."""
 
-    def __init__(self, space: Space, run: Callable[[Callable[[tuple[float, ...]], F64], list[tuple[float, ...]]], Any]):
+    def __init__(
+        self,
+        space: Space,
+        run: Callable[[Callable[[tuple[float, ...]], F64], list[tuple[float, ...]]], Any],
+        active: tuple[int, ...] | None = None,
+    ):
         self.space = space
         self.run = run
+        self.evaluate: Callable[[tuple[float, ...]], F64] = (
+            _evaluate if active is None else functools.partial(_evaluate, active=active)
+        )
         self.low, self.high = space.bounds()
         self.cache: dict[tuple[float, ...], F64] = {}
         self.evaluations = 0
@@ -264,7 +330,7 @@ class _Problem:
     def evaluate_many(self, points: list[F64]) -> list[F64]:
         keys = [tuple(float(v) for v in p) for p in points]
         todo = [k for k in dict.fromkeys(keys) if k not in self.cache]
-        for key, value in zip(todo, self.run(_evaluate, todo), strict=True):
+        for key, value in zip(todo, self.run(self.evaluate, todo), strict=True):
             self.cache[key] = value
         self.evaluations += len(todo)
         return [self.cache[k] for k in keys]
@@ -298,11 +364,13 @@ def _serial(fn: Callable[[tuple[float, ...]], F64], jobs: list[tuple[float, ...]
     return [fn(job) for job in jobs]
 
 
-def _explore(job: tuple[tuple[float, ...], int]) -> tuple[tuple[float, ...], float, int]:
+def _explore(
+    job: tuple[tuple[float, ...], int, tuple[int, ...] | None],
+) -> tuple[tuple[float, ...], float, int]:
     """One short local fit in a worker (its rollouts one after the other): (end point, cost, rollouts)."""
-    start, max_nfev = job
+    start, max_nfev, active = job
     assert _State.space is not None, "worker not initialised"
-    problem = _Problem(_State.space, _serial)
+    problem = _Problem(_State.space, _serial, active)
     done = problem.solve(np.array(start), max_nfev)
     return tuple(float(v) for v in done.x), float(done.cost), problem.evaluations
 
@@ -371,6 +439,7 @@ def fit_twin(
     explore_iterations: int = EXPLORE_NFEV,
     latency_periods: int = LATENCY_PERIODS,
     search: Literal["local", "global"] = "global",
+    jackknife: bool = JACKKNIFE,
 ) -> TwinFit:
     """Fit ``names`` to ``runs`` starting from the ``base`` calibration's twin.
 
@@ -379,42 +448,75 @@ def fit_twin(
     CMA-ES (:func:`global_start`, each generation's population evaluated at once on the pool) over
     :func:`search_bounds`: a twin far from the robot's has basins a local fit from the base twin ends
     in. ``search="local"`` (a twin already close) runs short local fits from every latency start
-    (:func:`latency_starts`) side by side instead."""
+    (:func:`latency_starts`) side by side instead.
+
+    ``jackknife`` (with two runs or more): the same fit once more without each run, for the uncertainty
+    (the module docstring); it costs about one fit per run."""
     began = time.perf_counter()
     space = parameter_space(names, base)
     x0 = space.to_x(space.start)
     starts = latency_starts(space, x0, base.robot.control_period_s, latency_periods)
+    left_out: list[F64] = []
     with worker_pool(pool or PoolSpec(), _init_worker, (base, runs, space)) as run:
-        problem = _Problem(space, run)
-        start_cost = 0.5 * float(problem.fun(x0) @ problem.fun(x0))
-        explored = 0  # rollouts of first-phase fits in the workers; ``problem`` counts its own
-        if search == "global":
-            x0 = global_start(problem, space, x0)
-        elif len(starts) > 1:
-            ends = list(run(_explore, [(tuple(float(v) for v in s), explore_iterations) for s in starts]))
-            explored = sum(e[2] for e in ends)
-            x0 = np.array(min(ends, key=lambda e: e[1])[0])
-        done = problem.solve(x0, max_iterations)
+
+        def fit(problem: _Problem, active: tuple[int, ...] | None = None) -> tuple[Any, int]:
+            """The search and the local fit of ``problem`` (the runs ``active``); (result, rollouts)."""
+            explored = 0  # rollouts of first-phase fits in the workers; ``problem`` counts its own
+            start = x0
+            if search == "global":
+                start = global_start(problem, space, x0)
+            elif len(starts) > 1:
+                jobs = [(tuple(float(v) for v in s), explore_iterations, active) for s in starts]
+                ends = list(run(_explore, jobs))
+                explored = sum(e[2] for e in ends)
+                start = np.array(min(ends, key=lambda e: e[1])[0])
+            return problem.solve(start, max_iterations), problem.evaluations + explored
+
+        everything = _Problem(space, run)
+        start_residuals = everything.fun(x0)
+        done, evaluations = fit(everything)
+        if jackknife and len(runs) >= 2:
+            for g in range(len(runs)):
+                active = tuple(i for i in range(len(runs)) if i != g)
+                refit, count = fit(_Problem(space, run, active), active)
+                left_out.append(np.asarray(refit.x))
+                evaluations += count
     values = space.from_x(done.x)
+    after_sims = replay(base, runs, values)
+    tau = float(
+        np.mean(
+            [autocorrelation_time(p) for r, s in zip(runs, after_sims, strict=True) for p in residual_parts(r.real, s)]
+        )
+    )
     m, n = done.fun.size, len(space.names)
-    s2 = 2.0 * float(done.cost) / max(m - n, 1) * autocorrelation_time(done.fun)
-    cov = s2 * np.linalg.pinv(done.jac.T @ done.jac)
-    std_x = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    scale = np.where(std_x > 0, std_x, 1.0)
+    cov = 2.0 * float(done.cost) / max(m - n, 1) * tau * np.linalg.pinv(done.jac.T @ done.jac)
+    std_jacobian = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    scale = np.where(std_jacobian > 0, std_jacobian, 1.0)
     correlation = cov / np.outer(scale, scale)
     np.fill_diagonal(correlation, 1.0)
+    std_jackknife = jackknife_std(np.array(left_out), done.x) if left_out else np.zeros(n)
     before = [gap_metrics(r.real, s) for r, s in zip(runs, replay(base, runs, {}), strict=True)]
-    after = [gap_metrics(r.real, s) for r, s in zip(runs, replay(base, runs, values), strict=True)]
+    after = [gap_metrics(r.real, s) for r, s in zip(runs, after_sims, strict=True)]
     return TwinFit(
         space,
         values,
-        space.std_of_values(values, std_x),
+        space.std_of_values(values, np.maximum(std_jacobian, std_jackknife)),
         correlation,
-        start_cost,
+        0.5 * float(start_residuals @ start_residuals),
         float(done.cost),
-        problem.evaluations + explored,
+        evaluations,
         time.perf_counter() - began,
         before,
         after,
         [r.name for r in runs],
+        space.std_of_values(values, std_jacobian),
+        space.std_of_values(values, std_jackknife) if left_out else {},
+        {r.name: space.from_x(list(x)) for r, x in zip(runs, left_out, strict=True)} if left_out else {},
     )
+
+
+def jackknife_std(refits: F64, full: F64) -> F64:
+    """The delete-one jackknife's std about the fit of every run, from the ``G`` refits (rows):
+    ``√((G − 1)/G · Σ (θ_g − θ̂)²)`` (the module docstring)."""
+    g = len(refits)
+    return np.asarray(np.sqrt((g - 1) / g * np.sum((refits - full) ** 2, axis=0)))

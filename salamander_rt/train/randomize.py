@@ -7,8 +7,9 @@
   uncertainty — each servo number with an identified ``std`` (``identify servo``) varies by ±2 std (at
   least ±5 %), a number without one (a datasheet value) by ±15 %; mass ±10 %, foot friction ±20 %,
   latency +0–10 ms; every twin parameter ``identify twin`` fitted (``[fit.std]`` of ``twin.toml``)
-  by ±2 of its std instead, and at least ±5 % (latency ±2 ms, a mocap offset ±5 mm): the fit's std
-  on walking runs is far smaller than what separates two fits of the same robot;
+  by ±2 of its std instead, and at least ±5 % (latency ±2 ms, a mocap offset ±5 mm): a fit of one
+  run (or ``--no-jackknife``) has only the Jacobian's std, far smaller than what separates two fits
+  of the same robot;
 - ``wide``: spans the datasheet servos and the published weak XL-320 (stall down to half, duty gain
   down to a quarter, armature up to 2.5 ×, friction up to 7 ×), mass ±25 %, foot friction 0.4–1.0 and
   latency 0–30 ms — for a policy that must hold on a robot nobody has identified yet;

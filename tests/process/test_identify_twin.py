@@ -4,6 +4,7 @@ defaults (the in-process twin stands in for it: short runs), fitted back from th
 from __future__ import annotations
 
 import json
+import math
 import shutil
 import tomllib
 from pathlib import Path
@@ -87,3 +88,43 @@ def test_the_fitted_twin_is_a_calibration_folder_with_its_uncertainty(fitted: tu
     assert "# rubber-tipped feet" in text  # the base file's comments kept
     assert "identify twin" in tomllib.loads(text)["fit"]["command"]
     assert (out.parent / "fit.rrd").exists() is False and (out.parent.parent / "fit.rrd").stat().st_size > 100_000
+
+
+def robot_with_foot_friction(tmp: Path, friction: float) -> Path:
+    target = tmp / f"robot-{friction:g}"
+    shutil.copytree(CALIBRATION_DIR, target)
+    twin = target / "twin.toml"
+    twin.write_text(twin.read_text().replace("foot_friction = 0.9 ", f"foot_friction = {friction:g} "))
+    return target
+
+
+@pytest.mark.slow
+def test_the_jackknife_sees_runs_that_disagree(tmp_path: Path) -> None:
+    """Two runs of two robots that differ in foot friction: each fits well, the pair does not. The
+    Jacobian's std sees only the residual at the compromise; the jackknife (the fit without each run)
+    sees the runs disagree, and the fit says the friction is not determined by them."""
+    logs = []
+    for friction in (0.45, 1.2):
+        robot = robot_with_foot_friction(tmp_path, friction)
+        done = run_cli(
+            "run", "--backend", "sim", "--spine", "sine", "--duration", "4", "--config", str(robot),
+            "--log", str(tmp_path / f"logs-{friction:g}"),
+        )  # fmt: skip
+        assert done.returncode == 0, done.stderr
+        logs += [str(p) for p in (tmp_path / f"logs-{friction:g}").glob("*.mcap")]
+    done = run_cli(
+        "identify", "twin", *logs, "--params", "foot_friction", "--out", str(tmp_path / "fitted"),
+        "--json", str(tmp_path / "fit.json"), "--iterations", "15", "--workers", "2", "--search", "local",
+        timeout_s=600.0,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    report = json.loads((tmp_path / "fit.json").read_text())
+    fitted = report["parameters"]["foot_friction"]
+    alone = sorted(v["foot_friction"] for v in report["without"].values())  # each run's own fit
+    assert alone[0] == pytest.approx(0.45, rel=0.1) and alone[1] == pytest.approx(1.2, rel=0.1)
+    spread = math.sqrt(sum((a - fitted["value"]) ** 2 for a in alone) / 2)  # √((G − 1)/G Σ (θ_g − θ̂)²)
+    assert fitted["std_jackknife"] == pytest.approx(spread, rel=1e-6)
+    assert fitted["std_jackknife"] > 10 * fitted["std_jacobian"]
+    assert fitted["std"] == max(fitted["std_jackknife"], fitted["std_jacobian"])
+    assert not fitted["determined"]
+    assert "not determined by these runs" in done.stdout and "foot_friction" in done.stdout
