@@ -483,18 +483,11 @@ def fit_twin(
                 evaluations += count
     values = space.from_x(done.x)
     after_sims = replay(base, runs, values)
-    tau = float(
-        np.mean(
-            [autocorrelation_time(p) for r, s in zip(runs, after_sims, strict=True) for p in residual_parts(r.real, s)]
-        )
+    parts = [p for r, s in zip(runs, after_sims, strict=True) for p in residual_parts(r.real, s)]
+    std_jacobian, correlation = jacobian_uncertainty(
+        done.fun, done.jac, float(np.mean(list(map(autocorrelation_time, parts))))
     )
-    m, n = done.fun.size, len(space.names)
-    cov = 2.0 * float(done.cost) / max(m - n, 1) * tau * np.linalg.pinv(done.jac.T @ done.jac)
-    std_jacobian = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    scale = np.where(std_jacobian > 0, std_jacobian, 1.0)
-    correlation = cov / np.outer(scale, scale)
-    np.fill_diagonal(correlation, 1.0)
-    std_jackknife = jackknife_std(np.array(left_out), done.x) if left_out else np.zeros(n)
+    std_jackknife = jackknife_std(np.array(left_out), done.x) if left_out else np.zeros(len(space.names))
     before = [gap_metrics(r.real, s) for r, s in zip(runs, replay(base, runs, {}), strict=True)]
     after = [gap_metrics(r.real, s) for r, s in zip(runs, after_sims, strict=True)]
     return TwinFit(
@@ -513,6 +506,18 @@ def fit_twin(
         space.std_of_values(values, std_jackknife) if left_out else {},
         {r.name: space.from_x(list(x)) for r, x in zip(runs, left_out, strict=True)} if left_out else {},
     )
+
+
+def jacobian_uncertainty(residual: F64, jac: F64, tau: float) -> tuple[F64, F64]:
+    """The std (optimiser coordinates) and the correlation matrix of ``s² (JᵀJ)⁻¹`` at the optimum,
+    ``s² = ‖r‖²/(m − n)`` inflated by the autocorrelation time ``tau`` (samples)."""
+    m, n = jac.shape
+    cov = float(residual @ residual) / max(m - n, 1) * tau * np.linalg.pinv(jac.T @ jac)
+    std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    scale = np.where(std > 0, std, 1.0)
+    correlation = cov / np.outer(scale, scale)
+    np.fill_diagonal(correlation, 1.0)
+    return std, correlation
 
 
 def jackknife_std(refits: F64, full: F64) -> F64:
