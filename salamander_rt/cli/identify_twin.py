@@ -120,6 +120,12 @@ def print_report(fit: TwinFit) -> None:
             f"{', '.join(undetermined)}; more runs, or runs that exercise them (heavier load, faster moves), "
             "would pin them"
         )
+    if fit.restarted is not None:
+        left_out, search_cost = fit.restarted
+        print(
+            f"  the search of all runs ended at cost {search_cost:.4g}; the refit without {left_out}, refined on "
+            f"all runs, ends lower ({fit.cost:.4g}) and is the fit"
+        )
     if not fit.without:
         print("  std: the Jacobian's alone (one run, or --no-jackknife); it misses noise that looks like a parameter")
     print("gap per run (before → after):")
@@ -133,9 +139,11 @@ def print_report(fit: TwinFit) -> None:
 
 
 def twin_out(path: Path) -> Path:
-    """The twin file ``--out`` names: a directory that exists gets its ``twin.toml`` (checked before the
-    fit, which takes minutes, so that writing its result cannot fail on the path)."""
-    return path / "twin.toml" if path.is_dir() else path
+    """The twin file ``--out`` names: a folder (one that exists, or a new name without ``.toml``) gets
+    its ``twin.toml`` (checked before the fit, which takes minutes, so that writing its result cannot
+    fail on the path)."""
+    new_folder = path.suffix != ".toml" and not path.exists()
+    return path / "twin.toml" if path.is_dir() or new_folder else path
 
 
 def cmd_identify_twin(args: argparse.Namespace) -> int:

@@ -15,7 +15,9 @@ body imitate the truth's strong friction), and the latency makes the cost bumpy:
 control period. The first phase therefore searches: by default (``search="global"``) CMA-ES over a
 box around the base twin (:func:`search_bounds`, each generation's rollouts side by side on the
 pool); or (``"local"``, for a twin already close) short local fits from latency 0, 1, … 5 periods.
-The best point is then fitted to convergence.
+The best point is then fitted to convergence. The jackknife's refits (below) double as restarts: when
+one of them, refined on all runs, ends lower than the search did, it is the fit (on one HIL data set the
+search ended at cost 0.71 with friction at its box's edge, the refit without one run at 0.18).
 
 Uncertainty, two ways, the larger kept as each parameter's ``std``:
 
@@ -259,6 +261,9 @@ class TwinFit:
     """Empty when the jackknife did not run (one run, or turned off)."""
     without: dict[str, dict[str, float]] = field(default_factory=dict)
     """The jackknife's refits: the values fitted without each run (by the run's name)."""
+    restarted: tuple[str, float] | None = None
+    """When the fit is the refit without this run, refined on all runs, and the search of all runs had
+    ended at this (higher) cost (:func:`_restart_from_refits`)."""
 
     def relative_std(self, name: str) -> float:
         """``std`` as a fraction of the value (of :data:`VALUE_FLOOR` when a value parameter's value is
@@ -297,6 +302,9 @@ class TwinFit:
             },
             "correlated": [{"a": a, "b": b, "r": r} for a, b, r in self.correlated_pairs()],
             "without": self.without,
+            "restarted": None
+            if self.restarted is None
+            else {"left_out": self.restarted[0], "search_cost": self.restarted[1]},
             "cost_start": self.cost_start,
             "cost": self.cost,
             "evaluations": self.evaluations,
@@ -474,13 +482,17 @@ def fit_twin(
 
         everything = _Problem(space, run)
         start_residuals = everything.fun(x0)
-        done, evaluations = fit(everything)
+        done, explored = fit(everything)
+        evaluations = explored - everything.evaluations  # ``everything`` is counted once, at the end
+        restart = None
         if jackknife and len(runs) >= 2:
             for g in range(len(runs)):
                 active = tuple(i for i in range(len(runs)) if i != g)
                 refit, count = fit(_Problem(space, run, active), active)
                 left_out.append(np.asarray(refit.x))
                 evaluations += count
+            done, restart = _restart_from_refits(everything, done, left_out, max_iterations)
+        evaluations += everything.evaluations
     values = space.from_x(done.x)
     after_sims = replay(base, runs, values)
     parts = [p for r, s in zip(runs, after_sims, strict=True) for p in residual_parts(r.real, s)]
@@ -505,7 +517,26 @@ def fit_twin(
         space.std_of_values(values, std_jacobian),
         space.std_of_values(values, std_jackknife) if left_out else {},
         {r.name: space.from_x(list(x)) for r, x in zip(runs, left_out, strict=True)} if left_out else {},
+        None if restart is None else (runs[restart[0]].name, restart[1]),
     )
+
+
+def _restart_from_refits(
+    everything: _Problem, done: Any, refits: list[F64], max_iterations: int
+) -> tuple[Any, tuple[int, float] | None]:
+    """The fit of all runs, or a better one from the jackknife's refits: a fit of one run less sometimes
+    ends in the basin the search of all runs missed (on one HIL data set: cost 0.18 there against
+    0.71). The refit of lowest cost on all runs, if below the fit's, is fitted locally on all runs; its
+    end replaces the fit if lower still. Returns the fit and, when replaced, (the index of the run that
+    refit left out, the search's cost)."""
+    costs = [0.5 * float(r @ r) for r in everything.evaluate_many(refits)]
+    best = int(np.argmin(costs))
+    if costs[best] >= float(done.cost):
+        return done, None
+    polished = everything.solve(refits[best], max_iterations)
+    if float(polished.cost) >= float(done.cost):
+        return done, None
+    return polished, (best, float(done.cost))
 
 
 def jacobian_uncertainty(residual: F64, jac: F64, tau: float) -> tuple[F64, F64]:

@@ -53,6 +53,7 @@ def test_out_may_name_the_folder_of_the_twin_file(tmp_path: Path) -> None:
 
     assert twin_out(tmp_path) == tmp_path / "twin.toml"
     assert twin_out(tmp_path / "fitted" / "twin.toml") == tmp_path / "fitted" / "twin.toml"
+    assert twin_out(tmp_path / "not-yet") == tmp_path / "not-yet" / "twin.toml"  # not a file named not-yet
 
 
 @pytest.mark.slow

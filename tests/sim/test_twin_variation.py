@@ -183,3 +183,27 @@ def test_the_global_search_finds_the_basin_a_local_fit_from_the_base_twin_misses
     assert problem.solve(start, 40).cost == pytest.approx(1.0, abs=1e-3)  # the local fit ends in the trap
     found = space.from_x(problem.solve(global_start(problem, space, start), 40).x)
     assert found == pytest.approx({"XL-320.stall": 0.6, "XL-320.friction": 4.0, "latency_s": 0.025}, rel=1e-3)
+
+
+def test_a_refit_in_a_better_basin_than_the_search_found_becomes_the_fit() -> None:
+    from salamander_rt.identify.twin_fit import _Problem, _restart_from_refits, parameter_space
+
+    space = parameter_space(("XL-320.stall", "XL-320.friction"), load_calibration())
+    truth = space.to_x({"XL-320.stall": 0.6, "XL-320.friction": 4.0})
+    trap = space.to_x({"XL-320.stall": 0.9, "XL-320.friction": 5.0})
+
+    def residual(x: np.ndarray) -> np.ndarray:  # the truth's well (cost 0) and a trap's (cost 0.5)
+        near_truth, near_trap = (x - truth) / 0.1, (x - trap) / 0.1
+        if near_truth @ near_truth <= near_trap @ near_trap + 1.0:
+            return np.append(near_truth, 0.0)
+        return np.append(near_trap, 1.0)
+
+    problem = _Problem(space, lambda _, jobs: [residual(np.array(j)) for j in jobs])
+    in_trap = problem.solve(trap + 0.01, 20)
+    assert in_trap.cost == pytest.approx(0.5, abs=1e-3)  # where the search of all runs ended
+    refits = [trap + 0.02, truth + 0.05]  # the jackknife's: one run less, one of them in the truth's well
+    done, restart = _restart_from_refits(problem, in_trap, refits, 20)
+    assert restart == (1, pytest.approx(0.5, abs=1e-3))
+    assert space.from_x(done.x) == pytest.approx({"XL-320.stall": 0.6, "XL-320.friction": 4.0}, rel=1e-3)
+    kept, none = _restart_from_refits(problem, done, refits, 20)  # nothing lower: the fit stays
+    assert none is None and kept is done
