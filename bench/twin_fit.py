@@ -109,7 +109,8 @@ def measure(quick: bool) -> Section:
     signed = {n: (fitted[n]["value"] - truth[n]) / truth[n] for n in names}
     errors = {n: abs(e) for n, e in signed.items()}
     inseparable = {pair["a"] for pair in report["correlated"]} | {pair["b"] for pair in report["correlated"]}
-    flagged = {n for n in names if not fitted[n]["determined"]} | inseparable
+    undetermined = [n for n in names if not fitted[n]["determined"]]
+    flagged = set(undetermined) | inseparable
     covered = {n for n in names if abs(fitted[n]["value"] - truth[n]) <= 2.0 * fitted[n]["std"]}
     recovered = all(errors[n] <= RECOVERY_GOAL or (n in flagged and n in covered) for n in names)
     label = f"{len(logs)} × {seconds:g} s HIL run{'s' if len(logs) > 1 else ''} ({', '.join(runs)} spine)"
@@ -133,7 +134,7 @@ def measure(quick: bool) -> Section:
         recovered,
         "; ".join(
             [
-                "not determined: " + (", ".join(n for n in names if not fitted[n]["determined"]) or "none"),
+                "not determined: " + (", ".join(undetermined) or "none"),
                 "not separable: "
                 + (", ".join(f"{p['a']}/{p['b']} r={p['r']:+.2f}" for p in report["correlated"]) or "none"),
                 "truth outside 2 std: " + (", ".join(n for n in names if n not in covered) or "none"),

@@ -287,6 +287,7 @@ class TwinFit:
         ]
 
     def as_dict(self) -> dict[str, Any]:
+        undetermined = set(self.undetermined())
         return {
             "parameters": {
                 n: {
@@ -295,7 +296,7 @@ class TwinFit:
                     "std": self.std[n],
                     "std_jacobian": self.std_jacobian.get(n),
                     "std_jackknife": self.std_jackknife.get(n),
-                    "determined": n not in self.undetermined(),
+                    "determined": n not in undetermined,
                     "kind": "factor" if self.space.multiplies(n) else "value",
                 }
                 for n in self.space.names
@@ -468,8 +469,9 @@ def fit_twin(
     with worker_pool(pool or PoolSpec(), _init_worker, (base, runs, space)) as run:
 
         def fit(problem: _Problem, active: tuple[int, ...] | None = None) -> tuple[Any, int]:
-            """The search and the local fit of ``problem`` (the runs ``active``); (result, rollouts)."""
-            explored = 0  # rollouts of first-phase fits in the workers; ``problem`` counts its own
+            """The search and the local fit of ``problem`` (the runs ``active``); (result, rollouts of
+            first-phase fits in the workers: ``problem`` counts its own)."""
+            explored = 0
             start = x0
             if search == "global":
                 start = global_start(problem, space, x0)
@@ -478,19 +480,19 @@ def fit_twin(
                 ends = list(run(_explore, jobs))
                 explored = sum(e[2] for e in ends)
                 start = np.array(min(ends, key=lambda e: e[1])[0])
-            return problem.solve(start, max_iterations), problem.evaluations + explored
+            return problem.solve(start, max_iterations), explored
 
         everything = _Problem(space, run)
         start_residuals = everything.fun(x0)
-        done, explored = fit(everything)
-        evaluations = explored - everything.evaluations  # ``everything`` is counted once, at the end
+        done, evaluations = fit(everything)
         restart = None
         if jackknife and len(runs) >= 2:
             for g in range(len(runs)):
                 active = tuple(i for i in range(len(runs)) if i != g)
-                refit, count = fit(_Problem(space, run, active), active)
+                without_g = _Problem(space, run, active)
+                refit, explored = fit(without_g, active)
                 left_out.append(np.asarray(refit.x))
-                evaluations += count
+                evaluations += explored + without_g.evaluations
             done, restart = _restart_from_refits(everything, done, left_out, max_iterations)
         evaluations += everything.evaluations
     values = space.from_x(done.x)
