@@ -41,6 +41,7 @@ from salamander_rt.control.safety import Safety
 from salamander_rt.core.errors import SalamanderError
 from salamander_rt.core.events import EventSink, LogLevel
 from salamander_rt.core.frames import JointCommand, MocapPose, SensorFrame
+from salamander_rt.core.indexing import as_slice_if_consecutive
 from salamander_rt.core.tick import RunPhase, TickRecord
 from salamander_rt.mocap.base import MocapSource
 from salamander_rt.runtime.clock import Clock
@@ -110,14 +111,15 @@ class ControlLoop:
         self.safety = safety if safety is not None else Safety(robot)
         self.period_s = robot.control_period_s
         names = robot.joint_names
-        self._legs = np.array([names.index(n) for n in LEG_JOINT_ORDER])
+        self._legs = as_slice_if_consecutive(np.array([names.index(n) for n in LEG_JOINT_ORDER]))
         self._spine = names.index("spine")
         self.override = override
         self._override = np.array([names.index(n) for n in override.joint_names]) if override else None
         self._rest = np.array([joint.rest_rad for joint in robot.joints])
         self._pose = self._rest.copy()
         """The walking pose; the joints no controller drives are never written and stay at rest."""
-        self._leg_pose = np.empty(len(LEG_JOINT_ORDER))
+        self._leg_pose = self._pose[self._legs] if isinstance(self._legs, slice) else np.empty(len(LEG_JOINT_ORDER))
+        """Where the gait writes the leg targets: a view of the pose when the legs lead the joint table."""
         self._target = np.empty(len(names))
         """The blended target handed to safety (which returns a new array: commands are kept)."""
         self._weight = np.empty(())
@@ -288,7 +290,10 @@ class ControlLoop:
         return self._last_frame
 
     def _blend(self, pose: NDArray[np.float64], weight: float) -> NDArray[np.float64]:
-        """``rest + weight · (pose − rest)``, in the loop's target buffer."""
+        """``rest + weight · (pose − rest)``, in the loop's target buffer; the pose itself at weight 1 (the
+        walk after its ramp-in, every hold)."""
+        if weight == 1.0:
+            return pose
         target = self._target
         np.subtract(pose, self._rest, out=target)
         self._weight[()] = weight
@@ -299,7 +304,9 @@ class ControlLoop:
     def _walking_pose(self, phase: float, frame: SensorFrame, mocap: MocapPose | None) -> NDArray[np.float64]:
         """Gait, spine and override targets at ``phase``, in the loop's pose buffer."""
         pose = self._pose
-        pose[self._legs] = leg_targets(phase, self.gait, out=self._leg_pose)
+        legs = leg_targets(phase, self.gait, out=self._leg_pose)
+        if not isinstance(self._legs, slice):  # else the gait wrote into the pose
+            pose[self._legs] = legs
         tick = ControlInput(phase, frame, mocap)
         pose[self._spine] = self.spine.target(tick)
         if self.override is not None:

@@ -64,13 +64,15 @@ class RegisterRounding:
         """One rounding for a block whose rows are rounded as ``rows`` say."""
         return cls(*(np.stack([getattr(r, name) for r in rows]) for name in ("unit", "low", "high")))
 
-    def apply(self, value: NDArray[np.float64]) -> NDArray[np.float64]:
-        np.divide(value, self.unit, out=value)
-        np.rint(value, out=value)
-        np.maximum(value, self.low, out=value)
-        np.minimum(value, self.high, out=value)
-        np.multiply(value, self.unit, out=value)
-        return value
+    def apply(self, value: NDArray[np.float64], out: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+        """Rounds ``value`` in place, or into ``out``."""
+        out = value if out is None else out
+        np.divide(value, self.unit, out=out)
+        np.rint(out, out=out)
+        np.maximum(out, self.low, out=out)
+        np.minimum(out, self.high, out=out)
+        np.multiply(out, self.unit, out=out)
+        return out
 
 
 class JointQuantizer:
@@ -87,9 +89,15 @@ class JointQuantizer:
             np.asarray(sign, dtype=np.float64) * RAD_PER_TICK, -CENTER_TICK, POSITION_TICKS - 1 - CENTER_TICK
         )
         """Rounds ``angle − offset`` to whole ticks within the position range."""
+        self.has_offset = bool(np.any(self.offset != 0.0))
+        """False when every zero offset is 0 (the uncalibrated robot, the sim's default): then the offset's
+        subtraction and addition are skipped (the result differs only where ``−0.0`` would have become
+        ``+0.0``)."""
 
     def quantize(self, angle_rad: NDArray[np.float64], out: NDArray[np.float64]) -> NDArray[np.float64]:
         """``quantize_rad(angle_rad, sign, zero_offset_rad)`` written to ``out`` (may be ``angle_rad``)."""
+        if not self.has_offset:
+            return self.ticks_from_centre.apply(angle_rad, out=out)
         np.subtract(angle_rad, self.offset, out=out)
         self.ticks_from_centre.apply(out)
         np.add(out, self.offset, out=out)

@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 from salamander_rt.config.calibration import Calibration
 from salamander_rt.config.names import LEGS, SPINE_JOINT
 from salamander_rt.core.errors import TimingError
+from salamander_rt.core.indexing import as_slice_if_consecutive
 from salamander_rt.sim.mjcf import build_mjcf
 from salamander_rt.sim.servo_model import ServoDynamics
 from salamander_rt.sim.terrain import TerrainPreset, heightfield
@@ -33,15 +34,6 @@ def substeps_per_period(period_s: float, timestep_s: float) -> int:
     return n
 
 
-def _consecutive_as_slice(addresses: NDArray[np.intp]) -> slice | NDArray[np.intp]:
-    """``addresses`` as a slice when they are consecutive and ascending (indexing then gives a view, not a
-    copy); otherwise unchanged."""
-    start = int(addresses[0])
-    if np.array_equal(addresses, np.arange(start, start + len(addresses))):
-        return slice(start, start + len(addresses))
-    return addresses
-
-
 class Twin:
     """One MuJoCo model and data of the robot; goals in, named state out."""
 
@@ -55,7 +47,7 @@ class Twin:
         self._qpos = np.array([self.model.joint(n).qposadr[0] for n in names])
         self._dof = np.array([self.model.joint(n).dofadr[0] for n in names])
         self._act = np.array([self.model.actuator(n).id for n in names])
-        self._act_view = _consecutive_as_slice(self._act)
+        self._act_view = as_slice_if_consecutive(self._act)
         self._stall = self.model.actuator_forcerange[self._act, 1].copy()
         self._gain = self.model.actuator_gainprm[self._act, 0].copy()
         self._damping = self.model.dof_damping[self._dof].copy()
