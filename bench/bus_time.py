@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from bench.common import Effect, Row, Section, before, main
-from bench.hil import HEALTH_EXTRA_BYTES, HERE, emulated_bus, plan_ms, tick_times
+from bench.hil import BUS_BYTES, HEALTH_EXTRA_BYTES, HERE, emulated_bus, plan_ms, tick_times
 from salamander_rt.runtime.realtime import cpu_wakeup_latency_limited
 
 GOAL_RATIO = 1.2
@@ -76,6 +76,7 @@ def _measure(quick: bool) -> Section:
         )
     )
     two_p50 = p50_ms(two)
+    plan_floor = plan_ms(bus="legs") / plain_plan
     section.rows.append(
         Row(
             "HIL tick time p50, two buses read in parallel (legs | spine), back to back",
@@ -86,7 +87,9 @@ def _measure(quick: bool) -> Section:
             two_p50 / p50 <= GOAL_TWO_BUSES,
             f"plan per bus: legs {plan_ms(bus='legs'):.2f} ms, spine {plan_ms(bus='spine'):.2f} ms — a tick costs "
             "the slower bus; the spine's bus is read by a thread of the control process while the control "
-            "thread reads the legs'",
+            f"thread reads the legs'; the plans' own ratio, legs over one bus, is {plan_floor:.3f}: with this split "
+            f"no host reaches {GOAL_TWO_BUSES} x (the legs' {BUS_BYTES['legs']} bytes and one latency-timer wait are "
+            f"{plan_ms(bus='legs'):.2f} ms of the one bus's {plain_plan:.2f})",
         )
     )
     if len(health):

@@ -21,10 +21,11 @@ import json
 import os
 import subprocess
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from bench.common import REPO, Before, Effect, Row, Section, before, main, median
+from bench.sim_floor import FLOOR_PLANS, floor_note, measure_floor
 from bench.sim_speed_worker import record_walk, time_loop, time_replay
 from salamander_rt.config.calibration import Calibration, load_calibration
 
@@ -223,7 +224,11 @@ def measure(quick: bool) -> Section:
     calibration = load_calibration()
     section = Section("in-process sim speed")
     measured = loop_versus_raw(calibration, plan)
-    section.rows.append(speed_row(measured))
+    row = speed_row(measured)
+    if measured.ratio > RATIO_GOAL:  # how far Python can go at all, on this machine now
+        floor = measure_floor(calibration, *FLOOR_PLANS[quick])
+        row = replace(row, note=f"{row.note}; {floor_note(floor, RATIO_GOAL)}")
+    section.rows.append(row)
     section.effects.extend(old_versus_new(plan, calibration.robot.control_period_s))
     section.notes.append(
         f"{plan.rounds} alternating rounds of {plan.walk_s:g} s walking ({measured.ticks} ticks of "
