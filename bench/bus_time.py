@@ -86,10 +86,10 @@ def _measure(quick: bool) -> Section:
             f"<= {GOAL_TWO_BUSES} x the one-bus tick",
             two_p50 / p50 <= GOAL_TWO_BUSES,
             f"plan per bus: legs {plan_ms(bus='legs'):.2f} ms, spine {plan_ms(bus='spine'):.2f} ms — a tick costs "
-            "the slower bus; the spine's bus is read by a thread of the control process while the control "
-            f"thread reads the legs'; the plans' own ratio, legs over one bus, is {plan_floor:.3f}: with this split "
-            f"no host reaches {GOAL_TWO_BUSES} x (the legs' {BUS_BYTES['legs']} bytes and one latency-timer wait are "
-            f"{plan_ms(bus='legs'):.2f} ms of the one bus's {plain_plan:.2f})",
+            "the slower bus; the control thread sends both buses' reads, then takes each reply as it is due "
+            f"(backends/dynamixel/overlap.py); the plans' own ratio, legs over one bus, is {plan_floor:.3f}: with "
+            f"this split no host reaches {GOAL_TWO_BUSES} x (the legs' {BUS_BYTES['legs']} bytes and one "
+            f"latency-timer wait are {plan_ms(bus='legs'):.2f} ms of the one bus's {plain_plan:.2f})",
         )
     )
     if len(health):

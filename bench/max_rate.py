@@ -15,7 +15,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from bench.common import Effect, Row, Section, before, main
+from bench.common import Effect, Row, Section, before, main, median, revision_tree
 from bench.hil import HERE, emulated_bus, plan_ms, run_loop, steal_ms
 from salamander_rt.runtime.realtime import cpu_wakeup_latency_limited
 
@@ -25,6 +25,9 @@ QUICK_RATES = (200.0,)
 GOAL_TWO_BUSES_HZ = 250.0
 FULL_RATES_TWO_BUSES = (200.0, 250.0, 275.0, 300.0, 330.0)
 QUICK_RATES_TWO_BUSES = (250.0,)
+THREAD_PER_BUS = "593ab19"
+"""The last revision whose backend read a second bus from a thread of its own (the effect's "off")."""
+THREAD_ROUNDS = {True: 1, False: 2}
 SYSTEMATIC = 0.01
 """Overruns in more than this share of ticks: the rate does not fit (below it they are the machine's
 scheduling stalls, which hit every rate alike)."""
@@ -124,6 +127,7 @@ def _measure(quick: bool) -> Section:
             + f"; {tail_rate(two)}",
         )
     )
+    section.effects.append(thread_versus_overlap(walk_s, THREAD_ROUNDS[quick]))
     now = results.get(GOAL_HZ) or run_at(HERE, GOAL_HZ, walk_s)
     section.effects.append(
         Effect(
@@ -140,6 +144,39 @@ def _measure(quick: bool) -> Section:
         "at SCHED_FIFO 20, the loop at 10, on a 2-core machine shared with other work"
     )
     return section
+
+
+def thread_versus_overlap(walk_s: float, rounds: int) -> Effect:
+    """Two buses at the two-bus goal rate: this host against the host of :data:`THREAD_PER_BUS`, runs
+    alternating (the revision's files come from this checkout's git history)."""
+    change = "two buses read from the control thread alone (vs a thread per extra bus)"
+    figure = f"{GOAL_TWO_BUSES_HZ:g} Hz on two buses: overruns; tick p50 / p99"
+    runs: dict[str, list[dict[str, Any]]] = {"off": [], "on": []}
+    try:
+        with revision_tree(THREAD_PER_BUS) as old:
+            for _ in range(rounds):
+                runs["off"].append(run_at(old, GOAL_TWO_BUSES_HZ, walk_s, two_buses=True))
+                runs["on"].append(run_at(HERE, GOAL_TWO_BUSES_HZ, walk_s, two_buses=True))
+    except RuntimeError as exc:  # no git history (an unpacked tarball)
+        return Effect(change, figure, "—", "—", "not measured", str(exc))
+
+    def summary(side: str) -> tuple[float, str]:
+        share = sum(overrun_share(r) for r in runs[side]) / len(runs[side])
+        p50 = median([float(r["compute_p50_us"]) / 1000 for r in runs[side]])
+        p99 = median([float(r["compute_p99_us"]) / 1000 for r in runs[side]])
+        return share, f"{share:.2%} of ticks overrun; {p50:.2f} / {p99:.2f} ms"
+
+    (off_share, off_text), (on_share, on_text) = summary("off"), summary("on")
+    steal = sum(float(r["steal_ms"]) for side in runs.values() for r in side)
+    return Effect(
+        change,
+        figure,
+        off_text,
+        on_text,
+        f"{(on_share - off_share) * 100:+.2f} points",
+        f"off = the host of {THREAD_PER_BUS}; {rounds} alternating pair(s) of {walk_s:g} s walks on this tree's "
+        f"emulator (mean share, median p50/p99 of the runs); VM steal {steal:.0f} ms over all of them",
+    )
 
 
 if __name__ == "__main__":

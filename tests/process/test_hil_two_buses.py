@@ -1,12 +1,13 @@
 """Two buses — the legs (XL-320, Protocol 2.0) on one adapter, the spine (AX-12A, Protocol 1.0) on a
 second — against the emulator serving both links: the real CLI walks, every servo is read on its own
-bus, and the two buses' reads run at the same time (the spine's bus is read by a thread of the
-control process while the control thread reads the legs')."""
+bus, and the two buses' reads are on their wires at the same time (the control thread sends both
+buses' instructions, then takes each reply as it is due)."""
 
 from __future__ import annotations
 
 import json
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -41,25 +42,35 @@ def test_a_walk_on_two_buses_reads_each_servo_on_its_own_bus(tmp_path: Path) -> 
 
 
 def test_the_two_buses_are_read_at_the_same_time(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
-    """Each bus's feedback reads, timed from inside the backend: the spine's read begins before the
-    legs' read has ended, on every tick."""
+    """Each bus's feedback reads, timed from inside the backend from the instruction's send to the
+    reply's end: the spine's read begins before the legs' read has ended, on every tick, and all of
+    it happens in the control thread."""
     spans: dict[str, list[tuple[float, float]]] = {bus: [] for bus in BUSES}
-    lock = threading.Lock()
-    import time
+    sent: dict[str, float] = {}
+    threads: set[int] = set()
 
-    def timed(method):  # type: ignore[no-untyped-def]
+    def sending(method):  # type: ignore[no-untyped-def]
         def call(self, *args, **kwargs):  # type: ignore[no-untyped-def]
-            start = time.monotonic()
-            try:
-                return method(self, *args, **kwargs)
-            finally:
-                with lock:
-                    spans[self.name].append((start, time.monotonic()))
+            sent[self.name] = time.monotonic()
+            threads.add(threading.get_ident())
+            return method(self, *args, **kwargs)
 
         return call
 
-    monkeypatch.setattr(DxlBus, "sync_read2", timed(DxlBus.sync_read2))
-    monkeypatch.setattr(DxlBus, "read", timed(DxlBus.read))
+    def receiving(method):  # type: ignore[no-untyped-def]
+        def call(self, *args, **kwargs):  # type: ignore[no-untyped-def]
+            try:
+                return method(self, *args, **kwargs)
+            finally:
+                spans[self.name].append((sent[self.name], time.monotonic()))
+                threads.add(threading.get_ident())
+
+        return call
+
+    for name in ("send_sync_read2", "send_read"):
+        monkeypatch.setattr(DxlBus, name, sending(getattr(DxlBus, name)))
+    for name in ("receive_sync_read2", "receive_read"):
+        monkeypatch.setattr(DxlBus, name, receiving(getattr(DxlBus, name)))
     process, config = emulated(tmp_path, "--static")
     with process as emulator:
         calibration = load_calibration(config)
@@ -67,7 +78,7 @@ def test_the_two_buses_are_read_at_the_same_time(tmp_path: Path, monkeypatch) ->
         backend.open()
         backend.enable_torque()
         for bus in spans.values():
-            bus.clear()  # arming reads one bus after the other; the ticks are what counts
+            bus.clear()  # the ticks are what counts, not the reads of arming
         goal = JointCommand(np.zeros(len(calibration.robot.joints)))
         for _ in range(50):
             backend.read()
@@ -78,3 +89,4 @@ def test_the_two_buses_are_read_at_the_same_time(tmp_path: Path, monkeypatch) ->
     assert len(legs) >= 50 and len(spine) >= 50
     overlapping = sum(any(a0 < b1 and b0 < a1 for b0, b1 in spine) for a0, a1 in legs)
     assert overlapping >= 45, f"only {overlapping} of {len(legs)} legs reads overlapped a spine read"
+    assert threads == {threading.get_ident()}, "a bus was read outside the control thread"

@@ -15,10 +15,10 @@ loop takes to its safe stop.
 
 from __future__ import annotations
 
-import functools
 import logging
 import math
 import time
+from functools import partial
 
 import numpy as np
 from numpy.typing import NDArray
@@ -37,8 +37,8 @@ from salamander_rt.backends.dynamixel.arming import (
     refuse,
     torque_off,
 )
-from salamander_rt.backends.dynamixel.bus import DxlBus, Reply
-from salamander_rt.backends.dynamixel.parallel import BusThread
+from salamander_rt.backends.dynamixel.bus import DxlBus, Reply, read_bytes, sync_read2_bytes
+from salamander_rt.backends.dynamixel.overlap import Transaction, run_overlapped
 from salamander_rt.backends.dynamixel.port import DEFAULT_LATENCY_TIMER_MS, MonotonicPortHandler, latency_timer_ms
 from salamander_rt.config.calibration import Calibration
 from salamander_rt.core.errors import BackendError
@@ -121,7 +121,8 @@ class DynamixelBackend(Backend):
             bus: [link for link in self.links if link.bus is bus and link.protocol == 1] for bus in self.buses.values()
         }
         self._links_of = {bus: [link for link in self.links if link.bus is bus] for bus in self.buses.values()}
-        self._workers: list[BusThread[tuple[dict[int, Reply], int]]] | None = None
+        self._first_reads: dict[tuple[bool, bool], list[list[Transaction]]] = {}
+        """Each bus's feedback transactions by ``(health, strict)``, built once."""
 
     # -- lifecycle hooks ------------------------------------------------------------------------------
     def _open(self) -> None:
@@ -183,9 +184,6 @@ class DynamixelBackend(Backend):
             log.error("torque-off could not be sent: %s", "; ".join(errors))
 
     def _close(self) -> None:
-        for worker in self._workers or ():
-            worker.close()
-        self._workers = None
         for bus in self.buses.values():
             bus.close()
 
@@ -242,43 +240,65 @@ class DynamixelBackend(Backend):
     def _read_all(self, strict: bool) -> NDArray[np.bool_]:
         """One feedback read of every servo (run on to voltage and temperature when the health poll is
         due or ``strict``), then retries of the missing ones while the read budget allows a whole retry;
-        returns which joints got a fresh reply. Replies are decoded after the last transaction, so each
-        read goes on the wire as soon as the one before it has ended."""
+        returns which joints got a fresh reply. The buses' transactions are on their wires at the same
+        time (:mod:`~salamander_rt.backends.dynamixel.overlap`); replies are decoded after the last one,
+        so each read goes on the wire as soon as the one before it on its bus has ended."""
         start = time.monotonic()
         health = strict or self._tick % self.config.health_poll_every_ticks == 0
-        buses = list(self.buses.values())
-        if strict or len(buses) == 1:  # arming, or one bus: in this thread, one bus after the other
-            results = [self._read_bus(bus, health, strict, start) for bus in buses]
-        else:
-            workers = self._bus_threads()
-            for worker, bus in zip(workers, buses[1:], strict=True):
-                worker.start(functools.partial(self._read_bus, bus, health, strict, start))
-            results = [self._read_bus(buses[0], health, strict, start)]
-            results += [worker.result() for worker in workers]
-        replies: dict[int, Reply] = {}
-        for got, retries in results:
-            replies.update(got)
-            self.retries += retries
+        replies = run_overlapped(self._feedback_transactions(health, strict))
+        for bus in self.buses.values():
+            self.retries += self._retry_missing(bus, replies, health, strict, start)
         if strict and len(replies) < len(self.links):
             missing = ", ".join(link.label() for link in self.links if link.index not in replies)
             raise BackendError(f"no feedback from {missing}")
         self.health_reads += health
         return self._take(replies, health)
 
-    def _read_bus(self, bus: DxlBus, health: bool, strict: bool, start: float) -> tuple[dict[int, Reply], int]:
-        """One bus's feedback read and its retries (see :meth:`_read_all`); the replies by joint index and
-        the retries it took. Runs in the control thread or, for a second bus, in its bus thread: it
-        touches nothing but its own bus."""
+    def _feedback_transactions(self, health: bool, strict: bool) -> list[list[Transaction]]:
+        """Each bus's feedback read: one Sync Read of its XL-320s, one read per AX-12A."""
+        key = (health, strict)
+        if key not in self._first_reads:
+            self._first_reads[key] = [
+                [
+                    *([self._sync_transaction(bus, xl, health)] if (xl := self._xl[bus]) else []),
+                    *(self._one_transaction(link, health, strict) for link in self._ax[bus]),
+                ]
+                for bus in self.buses.values()
+            ]
+        return self._first_reads[key]
+
+    def _sync_transaction(self, bus: DxlBus, xl: list[ServoLink], health: bool) -> Transaction:
+        ids, address, length = (
+            [link.servo_id for link in xl],
+            self._feedback_address(xl[0]),
+            self._read_length(xl[0], health),
+        )
+
+        def send() -> bool:
+            bus.send_sync_read2(address, length, ids)
+            return True
+
+        def receive() -> dict[int, Reply]:
+            got = bus.receive_sync_read2(length, ids)
+            return {link.index: got[link.servo_id] for link in xl if link.servo_id in got}
+
+        return Transaction(bus, send, receive, bus.wire_s(sync_read2_bytes(len(ids), length)))
+
+    def _one_transaction(self, link: ServoLink, health: bool, strict: bool) -> Transaction:
+        address, length = self._feedback_address(link), self._read_length(link, health)
+
+        def receive() -> dict[int, Reply]:
+            reply = link.bus.receive_read(link.protocol, link.servo_id, length, flush_late=strict)
+            return {} if reply is None else {link.index: reply}
+
+        send = partial(link.bus.send_read, link.protocol, link.servo_id, address, length)
+        return Transaction(link.bus, send, receive, link.bus.wire_s(read_bytes(link.protocol, length)))
+
+    def _retry_missing(self, bus: DxlBus, replies: dict[int, Reply], health: bool, strict: bool, start: float) -> int:
+        """Reads again, one by one, each joint of ``bus`` without a reply while the read budget allows a
+        whole read (while arming, up to ``STRICT_READ_TIMEOUT_S``); adds what came to ``replies`` and
+        returns the retries it took."""
         budget_s = self.config.read_budget_fraction * self.period_s
-        replies: dict[int, Reply] = {}
-        xl = self._xl[bus]
-        if xl:
-            got = bus.sync_read2(
-                self._feedback_address(xl[0]), self._read_length(xl[0], health), [link.servo_id for link in xl]
-            )
-            replies.update({link.index: got[link.servo_id] for link in xl if link.servo_id in got})
-        for link in self._ax[bus]:
-            self._keep(replies, link, self._read_one(link, health, strict))
         retries = 0
         for link in self._links_of[bus]:
             while link.index not in replies and (strict or self._time_left(start, budget_s, link) > 0):
@@ -286,14 +306,7 @@ class DynamixelBackend(Backend):
                 self._keep(replies, link, self._read_one(link, health, strict))
                 if strict and link.index not in replies and time.monotonic() - start > STRICT_READ_TIMEOUT_S:
                     break
-        return replies, retries
-
-    def _bus_threads(self) -> list[BusThread[tuple[dict[int, Reply], int]]]:
-        """One thread per bus after the first, started at the first tick from the control thread (so it
-        inherits that thread's real-time scheduling)."""
-        if self._workers is None:
-            self._workers = [BusThread(name) for name in list(self.buses)[1:]]
-        return self._workers
+        return retries
 
     def _read_one(self, link: ServoLink, health: bool, strict: bool) -> Reply | None:
         address, length = self._feedback_address(link), self._read_length(link, health)

@@ -30,6 +30,24 @@ P2_ID, P2_ERROR, P2_DATA = 4, 8, 9
 """Byte offsets in a Protocol 2.0 status packet (the SDK's PKT_ID, PKT_ERROR, PKT_PARAMETER0 + 1)."""
 
 
+P1_READ_BYTES = 8 + 6
+"""A Protocol 1.0 read's instruction and its status packet without the data."""
+P2_READ_BYTES = 14 + 11
+"""A Protocol 2.0 read's instruction and its status packet without the data."""
+P2_SYNC_READ_BYTES, P2_STATUS_BYTES = 14, 11
+"""A Protocol 2.0 Sync Read's instruction without its ids, and each status packet without its data."""
+
+
+def read_bytes(protocol: int, length: int) -> int:
+    """Bytes on the wire for one read of ``length`` bytes."""
+    return (P1_READ_BYTES if protocol == 1 else P2_READ_BYTES) + length
+
+
+def sync_read2_bytes(servos: int, length: int) -> int:
+    """Bytes on the wire for a Sync Read of ``length`` bytes from each of ``servos`` servos."""
+    return P2_SYNC_READ_BYTES + servos + servos * (P2_STATUS_BYTES + length)
+
+
 @dataclass(frozen=True)
 class Reply:
     data: bytes
@@ -124,17 +142,44 @@ class DxlBus:
         """One read; ``None`` if no good reply came. With ``flush_late`` (the default, for everything but
         the tick's own reads, which cannot spend the time) a failed read waits out a late reply and drops
         it, so the next read of the same register cannot take that old reply for its own."""
+        if not self.send_read(protocol, servo_id, address, length):
+            return None  # nothing went out, so no reply can come late
+        return self.receive_read(protocol, servo_id, length, flush_late=flush_late)
+
+    def send_read(self, protocol: int, servo_id: int, address: int, length: int) -> bool:
+        """The instruction of :meth:`read` (the reply is for :meth:`receive_read`); ``False`` if it did not go."""
         try:
-            data, result, error = self.handler(protocol).readTxRx(self.port, servo_id, address, length)
+            result = self.handler(protocol).readTx(self.port, servo_id, address, length)
         except IO_ERRORS as exc:
             raise self._io(str(exc)) from None
         self.transactions += 1
+        if result != COMM_SUCCESS:  # the SDK has freed the port
+            self.failures += 1
+        return bool(result == COMM_SUCCESS)
+
+    def receive_read(self, protocol: int, servo_id: int, length: int, *, flush_late: bool = False) -> Reply | None:
+        """The reply to :meth:`send_read`; ``None`` if no good reply came (see :meth:`read` for ``flush_late``)."""
+        try:
+            data, result, error = self.handler(protocol).readRx(self.port, servo_id, length)
+        except IO_ERRORS as exc:
+            raise self._io(str(exc)) from None
         if result != COMM_SUCCESS or len(data) != length:
             self.failures += 1
             if flush_late:
                 self.extra_bytes_after(self.late_reply_window_s)
             return None
         return Reply(bytes(data), int(error))
+
+    def abandon(self) -> None:
+        """Give up a transaction whose reply was not received: the port is free again, and what has arrived
+        of the reply is dropped."""
+        self.port.is_using = False
+        with contextlib.suppress(*IO_ERRORS):
+            self.port.clearPort()
+
+    def wire_s(self, bytes_on_wire: int) -> float:
+        """A read transaction's time by the bus plan: its bytes at the baud rate, then one latency-timer wait."""
+        return bytes_on_wire * 10 / self.baud + self.port.latency_ms / 1000
 
     def write(self, protocol: int, servo_id: int, address: int, data: bytes, *, reply: bool) -> None:
         """A write; with ``reply`` it waits for the status packet (servos at Status Return Level 2)."""
@@ -175,12 +220,23 @@ class DxlBus:
 
     def sync_read2(self, address: int, length: int, ids: list[int]) -> dict[int, Reply]:
         """One Protocol 2.0 Sync Read; returns the replies that arrived (possibly fewer than asked)."""
+        self.send_sync_read2(address, length, ids)
+        return self.receive_sync_read2(length, ids)
+
+    def send_sync_read2(self, address: int, length: int, ids: list[int]) -> None:
+        """The instruction of :meth:`sync_read2` (the replies are for :meth:`receive_sync_read2`)."""
         param = list(ids)
         try:
             result = self.p2.syncReadTx(self.port, address, length, param, len(param), False)
-            self.transactions += 1
-            if result != COMM_SUCCESS:
-                raise self._io(f"sync read failed ({self.p2.getTxRxResult(result)})")
+        except IO_ERRORS as exc:
+            raise self._io(str(exc)) from None
+        self.transactions += 1
+        if result != COMM_SUCCESS:
+            raise self._io(f"sync read failed ({self.p2.getTxRxResult(result)})")
+
+    def receive_sync_read2(self, length: int, ids: list[int]) -> dict[int, Reply]:
+        """The replies to :meth:`send_sync_read2` that arrived (possibly fewer than asked), in any order."""
+        try:
             replies: dict[int, Reply] = {}
             wanted = set(ids)
             while wanted - replies.keys():
