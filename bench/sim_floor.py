@@ -20,7 +20,6 @@ controls that walk set. Run: ``python -m bench.sim_floor [--quick]``.
 from __future__ import annotations
 
 import time
-import timeit
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -139,8 +138,8 @@ def uniform_work(iterations: int) -> Tick:
 def matched_iterations(target_us: float) -> int:
     """Iterations of :func:`uniform_work` that take ``target_us`` on hot caches."""
     probe = 1000
-    seconds = min(timeit.repeat(lambda: uniform_work(probe)(0), number=200, repeat=5)) / 200
-    return max(1, round(probe * target_us / (seconds * 1e6)))
+    probe_us = min(time_alone(uniform_work(probe), 200) for _ in range(5))
+    return max(1, round(probe * target_us / probe_us))
 
 
 def measure_floor(calibration: Calibration, ticks: int, rounds: int) -> Floor:

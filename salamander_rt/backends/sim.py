@@ -103,16 +103,11 @@ class SimBackend(Backend):
         twin = self.twin
         registers = np.empty(self._registers.unit.shape)
         position, velocity, load = registers
-        shifted = self._quantizer.has_offset
-        if shifted:
-            np.subtract(twin.joint_positions_rad(), self._quantizer.offset, out=position)
-        else:
-            position[:] = twin.joint_positions_rad()
+        self._quantizer.subtract_offset(twin.joint_positions_rad(), out=position)
         velocity[:] = twin.joint_velocities_rad_s()
         np.divide(twin.servo_torques_nm(out=load, velocity_rad_s=velocity), self._stall, out=load)
         self._registers.apply(registers)
-        if shifted:
-            np.add(position, self._quantizer.offset, out=position)
+        self._quantizer.add_offset(position)
         return SensorFrame(twin.time_s, position, velocity, load, self._never_stale)
 
     def _write(self, command: JointCommand) -> None:

@@ -22,7 +22,7 @@ if TYPE_CHECKING:
 
 
 def register(identify_sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    from salamander_rt.identify.twin_fit import DEFAULT_PARAMETERS
+    from salamander_rt.identify.twin_fit import DEFAULT_PARAMETERS, JACKKNIFE
 
     twin = identify_sub.add_parser(
         "twin", help="fit the twin to logged runs of the robot (servo factors, friction, latency, mass, mocap)"
@@ -52,9 +52,9 @@ def register(identify_sub: argparse._SubParsersAction[argparse.ArgumentParser]) 
     twin.add_argument(
         "--jackknife",
         action=argparse.BooleanOptionalAction,
-        default=True,
+        default=JACKKNIFE,
         help="with two runs or more, fit once more without each run (the whole fit each time, about one "
-        "fit's time per run) for an uncertainty that sees the runs disagree (default: on)",
+        f"fit's time per run) for an uncertainty that sees the runs disagree (default: {'on' if JACKKNIFE else 'off'})",
     )
     add_pool_options(twin, "rollouts of the Jacobian")
     add_config_option(twin)

@@ -98,10 +98,22 @@ class JointQuantizer:
         """``quantize_rad(angle_rad, sign, zero_offset_rad)`` written to ``out`` (may be ``angle_rad``)."""
         if not self.has_offset:
             return self.ticks_from_centre.apply(angle_rad, out=out)
-        np.subtract(angle_rad, self.offset, out=out)
-        self.ticks_from_centre.apply(out)
-        np.add(out, self.offset, out=out)
+        self.ticks_from_centre.apply(self.subtract_offset(angle_rad, out))
+        return self.add_offset(out)
+
+    def subtract_offset(self, angle_rad: NDArray[np.float64], out: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``angle − offset`` written to ``out`` (a plain copy when every offset is 0)."""
+        if self.has_offset:
+            np.subtract(angle_rad, self.offset, out=out)
+        else:
+            out[...] = angle_rad
         return out
+
+    def add_offset(self, value: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``value + offset`` in place (nothing to do when every offset is 0)."""
+        if self.has_offset:
+            np.add(value, self.offset, out=value)
+        return value
 
 
 def decode_signed_10bit(raw: int) -> int:
