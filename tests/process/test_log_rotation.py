@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 import subprocess
 import time
 from collections.abc import Callable, Iterator
@@ -90,16 +91,28 @@ def _pruned_ticks(recorder: RotatingRecorder) -> int:
     return recorder.ticks - sum(r.ticks for r in inspect_set(list(recorder.files[recorder.pruned :])).files)
 
 
+def _privileged(command: list[str]) -> list[str]:
+    """``command`` as root: itself when we are root, else through ``sudo -n`` (never a password prompt)."""
+    return command if os.geteuid() == 0 else ["sudo", "-n", *command]
+
+
 @contextlib.contextmanager
 def small_tmpfs(folder: Path, size: str) -> Iterator[Path]:
+    """A tmpfs of ``size`` on ``folder``, owned by us: mounted as root, or through ``sudo -n`` on a machine
+    (a CI runner) where the tests run as a user with sudo. Skips only where neither can mount."""
     folder.mkdir()
-    done = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(folder)], capture_output=True)
+    options = f"size={size},uid={os.getuid()},gid={os.getgid()},mode=0755"
+    mount = _privileged(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(folder)])
+    try:
+        done = subprocess.run(mount, capture_output=True)
+    except FileNotFoundError as missing:  # no sudo on a non-root machine
+        pytest.skip(f"cannot mount a tmpfs here ({missing}); the full-disk test needs root or sudo")
     if done.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs here ({done.stderr.decode().strip()}); the full-disk test needs one")
     try:
         yield folder
     finally:
-        subprocess.run(["umount", "-l", str(folder)], check=False)
+        subprocess.run(_privileged(["umount", "-l", str(folder)]), check=False, capture_output=True)
 
 
 def fill(folder: Path) -> Path:
