@@ -177,7 +177,7 @@ class PlantBackend(Backend):
 
     def _write_goals(self, goal_rad: NDArray[np.float64]) -> None:
         ticks = rad_to_ticks(goal_rad, self._sign, self._offset).tolist()
-        written = self.servos.written
+        written = self.servos.goal_written
         for (_, servo), tick in zip(self.memories, ticks, strict=True):
             servo.write_goal(tick)  # the firmware's goal rules (a goal past an angle limit is refused)
             written(servo)

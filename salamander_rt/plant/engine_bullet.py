@@ -83,12 +83,17 @@ class BulletClient:
         pybullet.disconnect(physicsClientId=self.id)
 
 
-def _rotate(quat_xyzw: NDArray[np.float64], vectors: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Rotate each row of ``vectors`` by the matching quaternion (x, y, z, w) row."""
-    u, w = quat_xyzw[:, :3], quat_xyzw[:, 3:4]
-    t = 2.0 * np.cross(u, vectors)
-    rotated: NDArray[np.float64] = vectors + w * t + np.cross(u, t)
-    return rotated
+def _cross(a: tuple[float, float, float], b: tuple[float, float, float]) -> tuple[float, float, float]:
+    return a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]
+
+
+def _rotate(quat_xyzw: tuple[float, ...], vector: tuple[float, float, float]) -> tuple[float, float, float]:
+    """``vector`` rotated by the unit quaternion (x, y, z, w): ``v + w·t + u × t`` with ``t = 2 u × v``."""
+    u, w = (quat_xyzw[0], quat_xyzw[1], quat_xyzw[2]), quat_xyzw[3]
+    c = _cross(u, vector)
+    t = (2.0 * c[0], 2.0 * c[1], 2.0 * c[2])
+    d = _cross(u, t)
+    return vector[0] + w * t[0] + d[0], vector[1] + w * t[1] + d[1], vector[2] + w * t[2] + d[2]
 
 
 class BulletBody:
@@ -182,16 +187,20 @@ class BulletBody:
         self._base_inertial_inverse = p.invertTransform(*self._base_inertial)
         self._foot_radius_m = calibration.twin.foot_radius_m
         self._fixed_torso_height_m = fixed_torso_height_m
-        self._mocap_offset = np.array(calibration.twin.mocap_offset_m, dtype=np.float64)
-        self._zeros = np.zeros(n)
-        self._drive = np.zeros(n)
-        self._friction_applied = np.zeros(n)
-        self._motor_q = np.zeros(n)
-        self._motor_v = np.zeros(n)
-        self._play_q = np.zeros(n)
-        self._play_v = np.zeros(n)
-        self._rotor_omega = np.zeros(n)
-        self._transmitted = np.zeros(n)
+        ox, oy, oz = calibration.twin.mocap_offset_m
+        self._mocap_offset = (float(ox), float(oy), float(oz))
+        self._armature = self.armature_kgm2.tolist()
+        self._zeros = [0.0] * n
+        # The per-step state as tuples and lists of floats: nine values each, where numpy's per-call cost
+        # outweighs its arithmetic (the same IEEE operations in the same order, so the same numbers).
+        self._drive: list[float] = [0.0] * n
+        self._friction_applied: tuple[float, ...] = (0.0,) * n
+        self._motor_q: tuple[float, ...] = (0.0,) * n
+        self._motor_v: tuple[float, ...] = (0.0,) * n
+        self._play_q: tuple[float, ...] = (0.0,) * n
+        self._play_v: tuple[float, ...] = (0.0,) * n
+        self._rotor_omega: list[float] = [0.0] * n
+        self._transmitted: list[float] = [0.0] * n
         self._steps = 0
         self._spine_lock: int | None = None
         self._lock_frame = self._straight_spine_frame(np.array([j.rest_rad for j in calibration.robot.joints]))
@@ -238,7 +247,7 @@ class BulletBody:
         if self._fixed_torso_height_m is not None:  # the test stand: the base is fixed where it was loaded
             self._steps = 0
             self._read()
-            self._transmitted[:] = 0.0
+            self._transmitted = list(self._zeros)
             return
         for height in (1.0, None):
             if height is None:
@@ -249,10 +258,9 @@ class BulletBody:
             p.resetBasePositionAndOrientation(self._robot, com[0], com[1])
             p.resetBaseVelocity(self._robot, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
         self._steps = 0
-        self._drive[:] = 0.0
-        self._friction_applied[:] = 0.0
+        self._drive = list(self._zeros)
         self._read()
-        self._transmitted[:] = 0.0
+        self._transmitted = list(self._zeros)
 
     def set_spine_locked(self, locked: bool) -> None:
         p = self.client
@@ -272,31 +280,33 @@ class BulletBody:
         """One ``stepSimulation``: the drive and the back-EMF (backward Euler on the rotor) as the motor
         joints' torque, the friction budget as their velocity motors' force bound."""
         h = self.timestep_s
-        damping_nms = np.asarray(damping_nms, dtype=np.float64)  # the plant's servos pass lists
-        friction_nm = np.asarray(friction_nm, dtype=np.float64)
-        damping = damping_nms / (1.0 + h * damping_nms / self.armature_kgm2)
-        np.subtract(drive_nm, damping * self._motor_v, out=self._drive)
+        self._drive = drive = [
+            d - b / (1.0 + h * b / j) * w
+            for d, b, j, w in zip(drive_nm, damping_nms, self._armature, self._motor_v, strict=True)
+        ]
+        budget = list(friction_nm)  # the plant's servos pass lists; tests may pass arrays
         cid = self._cid
         pybullet.setJointMotorControlArray(
             self._robot,
             self._motor_ids,
             VELOCITY,
             targetVelocities=self._zeros,
-            forces=friction_nm,
+            forces=budget,
             physicsClientId=cid,
         )
-        pybullet.setJointMotorControlArray(
-            self._robot, self._motor_ids, TORQUE, forces=self._drive, physicsClientId=cid
-        )
+        pybullet.setJointMotorControlArray(self._robot, self._motor_ids, TORQUE, forces=drive, physicsClientId=cid)
         pybullet.stepSimulation(physicsClientId=cid)
         self._steps += 1
-        omega_before = self._rotor_omega.copy()
+        omega_before = self._rotor_omega
         self._read()
         # The rotor's balance about its axis over the step: J·Δω/h = drive + friction − (load via the stops).
-        # PyBullet leaves a velocity motor's reported torque stale when its force bound is 0.
-        np.clip(self._friction_applied, -friction_nm, friction_nm, out=self._friction_applied)
-        np.subtract(self.armature_kgm2 * (self._rotor_omega - omega_before) / h, self._drive, out=self._transmitted)
-        self._transmitted -= self._friction_applied
+        # PyBullet leaves a velocity motor's reported torque stale when its force bound is 0: hence the clip.
+        self._transmitted = [
+            j * (after - before) / h - d - min(max(applied, -f), f)
+            for j, after, before, d, applied, f in zip(
+                self._armature, self._rotor_omega, omega_before, drive, self._friction_applied, budget, strict=True
+            )
+        ]
 
     def _read(self) -> None:
         """Cache the joint states and the rotors' axial speed after a step or a reset (one call each)."""
@@ -305,50 +315,54 @@ class BulletBody:
         position, velocity, _, applied = zip(
             *pybullet.getJointStates(self._robot, self._joint_ids, physicsClientId=cid), strict=True
         )
-        self._motor_q[:] = position[:n]
-        self._motor_v[:] = velocity[:n]
-        self._friction_applied[:] = applied[:n]
-        self._play_q[:] = position[n:]
-        self._play_v[:] = velocity[n:]
+        self._motor_q, self._play_q = position[:n], position[n:]
+        self._motor_v, self._play_v = velocity[:n], velocity[n:]
+        self._friction_applied = applied[:n]
         rotors = pybullet.getLinkStates(self._robot, self._rotor_links, computeLinkVelocity=1, physicsClientId=cid)
         # The axis is z of each rotor's inertial frame (bullet_urdf builds it so; checked at load), and
         # getLinkStates gives that frame's world orientation (x, y, z, w): its third column, dotted with ω.
-        # Plain floats over pybullet's tuples: cheaper than building arrays from them for nine rotors.
-        self._rotor_omega[:] = [
+        self._rotor_omega = [
             2.0 * (x * z + w * y) * wx + 2.0 * (y * z - w * x) * wy + (1.0 - 2.0 * (x * x + y * y)) * wz
             for (x, y, z, w), (wx, wy, wz) in ((state[1], state[7]) for state in rotors)
         ]
 
     # -- read-out ------------------------------------------------------------------------------------
     def motor_state(self) -> tuple[Array, Array]:
-        return self._motor_q.copy(), self._motor_v.copy()
+        return np.array(self._motor_q), np.array(self._motor_v)
 
     def play_state(self) -> tuple[Array, Array]:
         """Play angle (output − motor, rad) and its speed, new arrays."""
-        return self._play_q.copy(), self._play_v.copy()
+        return np.array(self._play_q), np.array(self._play_v)
 
     def output_state(self) -> tuple[Array, Array]:
-        return self._motor_q + self._play_q, self._motor_v + self._play_v
+        return np.add(self._motor_q, self._play_q), np.add(self._motor_v, self._play_v)
 
     def transmitted_torque_nm(self) -> Array:
         """See the module docstring: from the rotor's balance over the last step (N·m)."""
-        return self._transmitted.copy()
+        return np.array(self._transmitted)
 
     def servo_state(self) -> tuple[list[float], list[float], list[float]]:
         """Output angles, motor-side speeds and transmitted torques, as lists (the plant's per-step read)."""
-        return (self._motor_q + self._play_q).tolist(), self._motor_v.tolist(), self._transmitted.tolist()
+        output = [q + p for q, p in zip(self._motor_q, self._play_q, strict=True)]
+        return output, list(self._motor_v), list(self._transmitted)
 
     def torso_pose(self) -> tuple[Array, Array]:
-        p = self.client
-        com = p.getBasePositionAndOrientation(self._robot)
-        position, orientation = p.multiplyTransforms(com[0], com[1], *self._base_inertial_inverse)
-        x, y, z, w = orientation
+        position, (x, y, z, w) = self._front_frame()
         return np.array(position, dtype=np.float64), np.array([w, x, y, z], dtype=np.float64)
 
+    def _front_frame(self) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
+        """The front segment's link frame in the world: position, quaternion (x, y, z, w)."""
+        cid = self._cid
+        com = pybullet.getBasePositionAndOrientation(self._robot, physicsClientId=cid)
+        frame = pybullet.multiplyTransforms(com[0], com[1], *self._base_inertial_inverse, physicsClientId=cid)
+        return frame  # type: ignore[no-any-return]
+
     def mocap_pose(self) -> tuple[Array, Array]:
-        position, quaternion = self.torso_pose()
-        xyzw = np.array([[quaternion[1], quaternion[2], quaternion[3], quaternion[0]]])
-        return position + _rotate(xyzw, self._mocap_offset[None, :])[0], quaternion
+        position, orientation = self._front_frame()
+        x, y, z, w = orientation
+        offset = _rotate(orientation, self._mocap_offset)
+        pivot = [position[0] + offset[0], position[1] + offset[1], position[2] + offset[2]]
+        return np.array(pivot, dtype=np.float64), np.array([w, x, y, z], dtype=np.float64)
 
     def foot_contacts(self) -> NDArray[np.bool_]:
         touching = {c[3] for c in self.client.getContactPoints(bodyA=self._robot, bodyB=self._plane)}

@@ -78,6 +78,7 @@ class ServoSensing:
         self._noisy = bool(np.any(self.noise_ticks > 0))
         self._sign_list = [float(s) for s in self.sign]
         self._offset_list = [float(z) for z in self.zero_offset_rad]
+        self._rad_per_tick_signed = [s * RAD_PER_TICK for s in self._sign_list]
         self._noise_block: list[list[int]] = []
         self._noise_row = 0
 
@@ -103,8 +104,8 @@ class ServoSensing:
         """:meth:`position_ticks` on plain floats (the firmware's reading at every physics step)."""
         top = POSITION_TICKS - 1
         ticks = [
-            round((q - z) / (s * RAD_PER_TICK)) + CENTER_TICK
-            for q, z, s in zip(output_rad, self._offset_list, self._sign_list, strict=True)
+            round((q - z) / scale) + CENTER_TICK
+            for q, z, scale in zip(output_rad, self._offset_list, self._rad_per_tick_signed, strict=True)
         ]
         if self._noisy:
             ticks = [t + n for t, n in zip(ticks, self._noise(), strict=True)]
