@@ -67,8 +67,11 @@ class EmulatedServo:
         self.memory = bytearray(table.size)
         self.journal = ServoJournal()
         self._temperature_address = table[Field.PRESENT_TEMPERATURE].address
-        self._goal_address = table[Field.GOAL_POSITION].address
-        assert table[Field.GOAL_POSITION].size == 2, "goal positions are 2 bytes on every model here"
+        self._goal_register = table[Field.GOAL_POSITION]
+        self._goal_address = self._goal_register.address
+        assert self._goal_register.size == 2, "goal positions are 2 bytes on every model here"
+        self._angle_limits = (table[Field.CW_ANGLE_LIMIT], table[Field.CCW_ANGLE_LIMIT])
+        """Looked up once: every goal write checks them (the table is fixed; the memory is read each time)."""
         self.alarm = Alarm(0)
         self.voltage_v = 7.4 if table.protocol == 2 else 12.0
         self.temperature_c = 30.0
@@ -205,7 +208,7 @@ class EmulatedServo:
         return 0
 
     def _goal_error(self, tick: int) -> int:
-        error = self._value_error(self.table[Field.GOAL_POSITION], tick)
+        error = self._value_error(self._goal_register, tick)
         if not error and not self._within_angle_limits(tick):
             return P2Error.DATA_LIMIT if self.protocol == 2 else P1Error.ANGLE_LIMIT
         return error
@@ -247,6 +250,8 @@ class EmulatedServo:
         """The error byte every status packet carries while an alarm is active."""
         if self.protocol == 2:
             return P2_ALERT if self.alarm else 0
+        if not self.alarm:
+            return 0
         bits = 0
         for alarm, bit in PROTOCOL1_BITS.items():
             if self.alarm & alarm:
@@ -290,7 +295,9 @@ class EmulatedServo:
         return Field.LOCK in self.table and self.get(Field.LOCK) == 1
 
     def _within_angle_limits(self, tick: int) -> bool:
-        cw, ccw = self.get(Field.CW_ANGLE_LIMIT), self.get(Field.CCW_ANGLE_LIMIT)
+        memory, (cw_reg, ccw_reg) = self.memory, self._angle_limits
+        cw = int.from_bytes(memory[cw_reg.address : cw_reg.address + cw_reg.size], "little")
+        ccw = int.from_bytes(memory[ccw_reg.address : ccw_reg.address + ccw_reg.size], "little")
         if cw == 0 and ccw == 0:  # wheel mode: goal position is not used
             return True
         return cw <= tick <= ccw
