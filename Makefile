@@ -62,10 +62,10 @@ bench: install
 bench-quick: install
 	$(BIN)/python -m bench --quick
 
-# SOAK_MIN minutes of HIL (default 60; the committed report is a 15-min run, `make soak SOAK_MIN=15`) against dropped and
+# SOAK_MIN minutes of HIL (default 120, the committed report's run; `make soak SOAK_MIN=15` for a shorter one) against dropped and
 # corrupted replies, mocap outages, a servo brown-out and the adapter unplugged and plugged back, the log
 # rotated every 10 min: bench/soak.md, every claim computed from the run's own data (bench/soak_report.py)
-SOAK_MIN ?= 60
+SOAK_MIN ?= 120
 soak: install
 	$(BIN)/python -m bench.soak --minutes $(SOAK_MIN) --rotate-s 600 --out bench/soak.md
 

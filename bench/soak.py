@@ -1,4 +1,4 @@
-"""``make soak [SOAK_MIN=60]``: the daemon walking in HIL at 100 Hz for SOAK_MIN minutes against faults,
+"""``make soak [SOAK_MIN=120]``: the daemon walking in HIL at 100 Hz for SOAK_MIN minutes against faults,
 then an account of every slot, every trip and every fault from the run's own data; writes
 ``bench/soak.md`` (:mod:`bench.soak_report` computes and writes it).
 
@@ -237,7 +237,7 @@ def main() -> int:
     from bench.soak_report import report
 
     parser = argparse.ArgumentParser(prog="python -m bench.soak", description=__doc__.splitlines()[0])
-    parser.add_argument("--minutes", type=float, default=60.0)
+    parser.add_argument("--minutes", type=float, default=120.0, help="how long to walk (default 120, as the report's)")
     parser.add_argument("--rotate-s", type=float, default=600.0, help="log rotation period (default 600)")
     parser.add_argument(
         "--outage-every-s",
