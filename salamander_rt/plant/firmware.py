@@ -85,8 +85,15 @@ class EmulatedServo:
 
     # -- raw access (no rules) ------------------------------------------------------------------
     def get(self, name: Field) -> int:
-        reg = self.table[name]
+        return self._value(self.table[name])
+
+    def _value(self, reg: Register) -> int:
         return int.from_bytes(self.memory[reg.address : reg.address + reg.size], "little")
+
+    @property
+    def goal_ticks(self) -> int:
+        """The Goal Position register (read every tick: no table lookup)."""
+        return self._value(self._goal_register)
 
     def set(self, name: Field, value: int) -> None:
         reg = self.table[name]
@@ -295,9 +302,7 @@ class EmulatedServo:
         return Field.LOCK in self.table and self.get(Field.LOCK) == 1
 
     def _within_angle_limits(self, tick: int) -> bool:
-        memory, (cw_reg, ccw_reg) = self.memory, self._angle_limits
-        cw = int.from_bytes(memory[cw_reg.address : cw_reg.address + cw_reg.size], "little")
-        ccw = int.from_bytes(memory[ccw_reg.address : ccw_reg.address + ccw_reg.size], "little")
+        cw, ccw = (self._value(reg) for reg in self._angle_limits)
         if cw == 0 and ccw == 0:  # wheel mode: goal position is not used
             return True
         return cw <= tick <= ccw

@@ -45,7 +45,6 @@ class PlantServos:
         """``(joint index, servo, its memory slice)`` of Present Position, Speed and Load (contiguous on
         both models: 6 bytes)."""
         self._moving: dict[int, int] = {}
-        self._goal = {id(servo): servo.table[Field.GOAL_POSITION].address for _, servo in servos}
         self._law_fields = {id(servo): self._law_spans(servo) for _, servo in servos}
         """Per servo: (the laws' register list, the register's memory span) for every register a law reads:
         the goals are written every tick, so :meth:`written` reads memory directly, not field by field."""
@@ -106,8 +105,7 @@ class PlantServos:
         the goal follows (what :meth:`written` would find, without re-reading the other registers)."""
         i = self._index.get(id(servo))
         if i is not None:
-            start = self._goal[id(servo)]
-            self.robot.registers.goal_ticks[i] = int.from_bytes(servo.memory[start : start + 2], "little")
+            self.robot.registers.goal_ticks[i] = servo.goal_ticks
 
     def step(self, count: int) -> None:
         """``count`` physics steps."""
