@@ -35,13 +35,7 @@ from salamander_rt.plant.servos import PlantServos
 from salamander_rt.servos.protocol.alarms import Alarm, labels
 from salamander_rt.servos.specs import MAX_TORQUE_UNITS
 from salamander_rt.servos.tables import TABLES, Field
-from salamander_rt.servos.units import (
-    VOLTS_PER_UNIT,
-    load_raw_to_estimate,
-    rad_to_ticks,
-    speed_raw_to_rad_s,
-    ticks_to_rad,
-)
+from salamander_rt.servos.units import VOLTS_PER_UNIT, FeedbackDecoder, TickEncoder
 
 
 class PlantMocapSource(MocapSource):
@@ -108,6 +102,8 @@ class PlantBackend(Backend):
         self.spine_locked = spine_locked
         self._sign = np.array([j.sign for j in joints], dtype=np.float64)
         self._offset = np.array([j.zero_offset_rad for j in joints])
+        self._decoder = FeedbackDecoder(self._sign, self._offset)
+        self._encoder = TickEncoder(self._sign, self._offset)
         self._rest = np.array([j.rest_rad for j in joints])
         self._spine = self.joint_names.index(SPINE_JOINT)
         self._torque_limit = round(calibration.robot.dynamixel.torque_limit * MAX_TORQUE_UNITS)
@@ -168,15 +164,10 @@ class PlantBackend(Backend):
     # -- the registers -----------------------------------------------------------------------------------
     def _present(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         self.servos.refresh()
-        raw = np.array(self.servos.feedback(), dtype=np.int64)
-        return (
-            ticks_to_rad(raw[:, 0], self._sign, self._offset),
-            speed_raw_to_rad_s(raw[:, 1], self._sign),
-            load_raw_to_estimate(raw[:, 2], self._sign),
-        )
+        return self._decoder.decode(self.servos.feedback())
 
     def _write_goals(self, goal_rad: NDArray[np.float64]) -> None:
-        ticks = rad_to_ticks(goal_rad, self._sign, self._offset).tolist()
+        ticks = self._encoder.ticks(goal_rad.tolist())
         written = self.servos.goal_written
         for (_, servo), tick in zip(self.memories, ticks, strict=True):
             servo.write_goal(tick)  # the firmware's goal rules (a goal past an angle limit is refused)

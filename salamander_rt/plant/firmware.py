@@ -302,7 +302,7 @@ class EmulatedServo:
         return Field.LOCK in self.table and self.get(Field.LOCK) == 1
 
     def _within_angle_limits(self, tick: int) -> bool:
-        cw, ccw = (self._value(reg) for reg in self._angle_limits)
+        cw, ccw = self._value(self._angle_limits[0]), self._value(self._angle_limits[1])
         if cw == 0 and ccw == 0:  # wheel mode: goal position is not used
             return True
         return cw <= tick <= ccw

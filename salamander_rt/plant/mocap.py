@@ -42,6 +42,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from salamander_rt.plant.draws import BlockDraws
+
 Pose = tuple[Sequence[float], Sequence[float]]
 """Position (m, x y z) and orientation quaternion (w, x, y, z)."""
 PoseAt = Callable[[float], Pose]
@@ -96,6 +98,11 @@ class MotiveStream:
         jitter, noise, dropouts = np.random.SeedSequence(seed).spawn(3)
         self._jitter_rng = np.random.default_rng(jitter)
         self._noise_rng = np.random.default_rng(noise)
+        jitter_rng, noise_rng, j, sigma = self._jitter_rng, self._noise_rng, params.jitter_frames, params.noise_m
+        # a frame's draws, in frame order; a block at a time (the same values as one draw per frame)
+        self._jitter: Callable[[], float] = BlockDraws(lambda n: jitter_rng.uniform(-j, j, n).tolist()).next
+        noise_draws: BlockDraws[list[float]] = BlockDraws(lambda n: noise_rng.normal(0.0, sigma, (n, 3)).tolist())
+        self._noise = noise_draws.next
         self._dropout_rng = np.random.default_rng(dropouts)
         self._next_frame = 0
         self._last_delivery_s = -math.inf
@@ -134,7 +141,7 @@ class MotiveStream:
         p = self.params
         delivery = capture_s + p.latency_s
         if p.jitter_frames > 0.0:
-            delivery += float(self._jitter_rng.uniform(-p.jitter_frames, p.jitter_frames)) * p.period_s
+            delivery += self._jitter() * p.period_s
         delivery = max(delivery, capture_s, self._last_delivery_s)
         self._last_delivery_s = delivery
         return delivery
@@ -147,7 +154,7 @@ class MotiveStream:
         position, quaternion = pose_at(capture)
         x, y, z = (float(v) for v in position)
         if self.params.noise_m > 0.0:
-            dx, dy, dz = self._noise_rng.normal(0.0, self.params.noise_m, 3).tolist()
+            dx, dy, dz = self._noise()
             x, y, z = x + dx, y + dy, z + dz
         w, qx, qy, qz = (float(v) for v in quaternion)
         valid = not self._in_dropout(capture)

@@ -40,13 +40,18 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from salamander_rt.servos.specs import CENTER_TICK, POSITION_TICKS, RAD_PER_TICK
-from salamander_rt.servos.units import load_estimate_to_raw, rad_to_ticks, speed_rad_s_to_raw, voltage_v_to_raw
+from salamander_rt.plant.draws import BlockDraws
+from salamander_rt.servos.specs import POSITION_TICKS
+from salamander_rt.servos.units import (
+    TickEncoder,
+    clip_ticks,
+    load_estimate_to_raw,
+    rad_to_ticks,
+    speed_rad_s_to_raw,
+    voltage_v_to_raw,
+)
 
 TEMPERATURE_REGISTER_MAX = 255
-
-NOISE_BLOCK = 1024
-"""Position-noise draws are made this many readings at a time (same distribution, fewer calls)."""
 
 
 def temperature_c_to_raw(temperature_c: float) -> int:
@@ -77,20 +82,14 @@ class ServoSensing:
         self.rng = rng
         self._noisy = bool(np.any(self.noise_ticks > 0))
         self._sign_list = [float(s) for s in self.sign]
-        self._offset_list = [float(z) for z in self.zero_offset_rad]
-        self._rad_per_tick_signed = [s * RAD_PER_TICK for s in self._sign_list]
-        self._noise_block: list[list[int]] = []
-        self._noise_row = 0
+        self._encoder = TickEncoder(self.sign, self.zero_offset_rad)
+        self._noise = BlockDraws(self._draw_noise).next
+        """The next reading's noise, one integer per servo."""
 
-    def _noise(self) -> list[int]:
-        # drawn NOISE_BLOCK readings at a time: one generator call per block, not per physics step
-        if self._noise_row == len(self._noise_block):
-            shape = (NOISE_BLOCK, len(self.noise_ticks))
-            self._noise_block = self.rng.integers(-self.noise_ticks, self.noise_ticks + 1, size=shape).tolist()
-            self._noise_row = 0
-        row = self._noise_block[self._noise_row]
-        self._noise_row += 1
-        return row
+    def _draw_noise(self, readings: int) -> list[list[int]]:
+        n = self.noise_ticks
+        noise: list[list[int]] = self.rng.integers(-n, n + 1, size=(readings, len(n))).tolist()
+        return noise
 
     def position_ticks(self, output_rad: ArrayLike) -> list[int]:
         """Present Position (and the firmware's own reading) for the output angles (rad, joint frame)."""
@@ -102,14 +101,10 @@ class ServoSensing:
 
     def firmware_ticks(self, output_rad: Sequence[float]) -> list[int]:
         """:meth:`position_ticks` on plain floats (the firmware's reading at every physics step)."""
-        top = POSITION_TICKS - 1
-        ticks = [
-            round((q - z) / scale) + CENTER_TICK
-            for q, z, scale in zip(output_rad, self._offset_list, self._rad_per_tick_signed, strict=True)
-        ]
+        ticks = self._encoder.unclipped(output_rad)
         if self._noisy:
             ticks = [t + n for t, n in zip(ticks, self._noise(), strict=True)]
-        return [0 if t < 0 else (top if t > top else t) for t in ticks]
+        return clip_ticks(ticks)
 
     def speed_raw(self, output_speed_rad_s: Sequence[float]) -> list[int]:
         """Present Speed registers for the output speeds (rad/s, joint frame)."""

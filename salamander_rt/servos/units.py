@@ -151,6 +151,58 @@ def load_estimate_to_raw(load_estimate: float, sign: float = 1.0) -> int:
     return encode_signed_10bit(round(sign * load_estimate / LOAD_FRACTION_PER_UNIT))
 
 
+class TickEncoder:
+    """:func:`rad_to_ticks` for one fixed set of per-joint signs and offsets, on plain floats (the lock-step
+    plant converts nine angles at every physics step, where numpy's per-call cost outweighs its
+    arithmetic). The numbers are :func:`rad_to_ticks`'s: the same IEEE operations, and Python's
+    ``round`` rounds half to even as ``np.rint`` does."""
+
+    def __init__(self, sign: ArrayLike, zero_offset_rad: ArrayLike) -> None:
+        self._offset = [float(z) for z in np.asarray(zero_offset_rad, dtype=np.float64).reshape(-1)]
+        self._scale = [float(s) * RAD_PER_TICK for s in np.asarray(sign, dtype=np.float64).reshape(-1)]
+        if len(self._offset) != len(self._scale):
+            raise ValueError(f"{len(self._scale)} signs for {len(self._offset)} zero offsets")
+
+    def unclipped(self, angle_rad: Sequence[float]) -> list[int]:
+        """The nearest ticks, not yet clipped to the register's range (for a reading that adds noise first)."""
+        pairs = zip(angle_rad, self._offset, self._scale, strict=True)
+        return [round((a - z) / scale) + CENTER_TICK for a, z, scale in pairs]
+
+    def ticks(self, angle_rad: Sequence[float]) -> list[int]:
+        """The nearest ticks, clipped to 0–1023."""
+        return clip_ticks(self.unclipped(angle_rad))
+
+
+def clip_ticks(ticks: Sequence[int]) -> list[int]:
+    """Ticks clipped to the position register's range, 0–1023."""
+    top = POSITION_TICKS - 1
+    return [0 if t < 0 else (top if t > top else t) for t in ticks]
+
+
+class FeedbackDecoder:
+    """Present Position, Speed and Load registers of a set of joints → joint angles (rad), speeds (rad/s)
+    and load estimates, by lookup: :func:`ticks_to_rad`, :func:`speed_raw_to_rad_s` and
+    :func:`load_raw_to_estimate` evaluated once for every register value (so the same numbers), where a
+    per-tick decode of nine values would pay numpy's per-call cost a dozen times."""
+
+    def __init__(self, sign: ArrayLike, zero_offset_rad: ArrayLike) -> None:
+        s = np.asarray(sign, dtype=np.float64).reshape(-1, 1)
+        z = np.asarray(zero_offset_rad, dtype=np.float64).reshape(-1, 1)
+        signed = np.arange(2 * DIRECTION_BIT).reshape(1, -1)
+        self._rows = np.arange(s.shape[0])
+        self._position = ticks_to_rad(np.arange(POSITION_TICKS).reshape(1, -1), s, z)
+        self._speed = speed_raw_to_rad_s(signed, s)
+        self._load = load_raw_to_estimate(signed, s)
+
+    def decode(
+        self, raw: Sequence[tuple[int, int, int]]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """``(position, speed, load)`` register values per joint, joint order → new arrays."""
+        values = np.array(raw, dtype=np.intp)
+        rows = self._rows
+        return self._position[rows, values[:, 0]], self._speed[rows, values[:, 1]], self._load[rows, values[:, 2]]
+
+
 VOLTS_PER_UNIT = 0.1
 """The voltage registers' unit (present voltage, voltage limits), both models."""
 

@@ -9,7 +9,9 @@ from hypothesis import strategies as st
 
 from salamander_rt.servos.specs import RAD_PER_TICK, SPEED_RAD_S_PER_UNIT
 from salamander_rt.servos.units import (
+    FeedbackDecoder,
     JointQuantizer,
+    TickEncoder,
     baud_from_register,
     baud_to_register,
     decode_signed_10bit,
@@ -55,6 +57,33 @@ def test_joint_quantizer_equals_quantize_rad_bit_for_bit() -> None:
         np.testing.assert_array_equal(out, quantize_rad(angle, sign, offset), strict=True)
         assert quantizer.quantize(angle.copy(), out=angle) is angle  # in place
         np.testing.assert_array_equal(angle, out)
+
+
+def test_tick_encoder_equals_rad_to_ticks() -> None:
+    rng = np.random.default_rng(2)
+    sign = np.array([1, -1, 1, -1, 1, -1, 1, -1, 1])
+    offset = rng.uniform(-0.3, 0.3, 9)
+    encoder = TickEncoder(sign, offset)
+    half_ticks = (np.arange(-520, 520) + 0.5) * RAD_PER_TICK  # ties (Python rounds half to even, as rint), both ends
+    for angle in [*rng.uniform(-3.0, 3.0, (500, 9)), *np.resize(half_ticks + 0.3, (len(half_ticks) // 9, 9))]:
+        ticks = encoder.ticks(angle.tolist())
+        assert ticks == rad_to_ticks(angle, sign, offset).tolist()
+        assert all(type(t) is int for t in ticks)
+    assert encoder.unclipped([10.0] * 9)[0] > 1023  # a reading that adds noise clips after it
+
+
+def test_feedback_decoder_equals_the_unit_functions_for_every_register_value() -> None:
+    sign = np.array([1.0, -1.0, 1.0])
+    offset = np.array([0.0, 0.25, -0.1])
+    decoder = FeedbackDecoder(sign, offset)
+    positions, signed = np.arange(1024), np.arange(2048)
+    for raw in range(0, 2048, 7):
+        values = [(int(positions[(raw + k) % 1024]), int(signed[(raw + 3 * k) % 2048]), raw) for k in range(3)]
+        position, speed, load = decoder.decode(values)
+        column = np.array(values)
+        np.testing.assert_array_equal(position, ticks_to_rad(column[:, 0], sign, offset), strict=True)
+        np.testing.assert_array_equal(speed, speed_raw_to_rad_s(column[:, 1], sign), strict=True)
+        np.testing.assert_array_equal(load, load_raw_to_estimate(column[:, 2], sign), strict=True)
 
 
 def test_sign_flips_direction() -> None:
