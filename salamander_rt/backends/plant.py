@@ -122,7 +122,7 @@ class PlantBackend(Backend):
             noise[self._spine] = 0.0
         yaw = float(self._rng.uniform(-self.initial_yaw_noise_rad, self.initial_yaw_noise_rad))
         self.robot.engine.set_spine_locked(self.spine_locked or self.plant.engine.spine_locked)
-        self.robot.reset(self._rest + noise, yaw_rad=yaw)
+        self.robot.reset(self._rest + noise, yaw_rad=yaw, seed=self._seed)
         self._mocap.stream = MotiveStream(self.plant.mocap, self._seed, self.robot.time_s)
         self._mocap._latest = None
         for _, servo in self.memories:

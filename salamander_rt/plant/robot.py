@@ -133,10 +133,20 @@ class PlantRobot:
         return ticks
 
     def reset(
-        self, joint_rad: NDArray[np.float64], *, yaw_rad: float = 0.0, xy_m: tuple[float, float] = (0.0, 0.0)
+        self,
+        joint_rad: NDArray[np.float64],
+        *,
+        yaw_rad: float = 0.0,
+        xy_m: tuple[float, float] = (0.0, 0.0),
+        seed: int | None = None,
     ) -> None:
         """The body at ``joint_rad``, windings at ambient, the laws' state cleared (a power cycle's RAM is
-        the firmware's business: :mod:`.firmware`)."""
+        the firmware's business: :mod:`.firmware`). ``seed``: the sensor noise restarts from it, as in a
+        plant built with it (an evaluation reuses one plant for many episodes, and an episode's noise
+        must depend on its own seed, not on which episodes the worker ran before); ``None`` continues
+        the noise where it is."""
+        if seed is not None:
+            self.sensing.reseed(np.random.default_rng(seed))
         self.engine.reset(joint_rad, yaw_rad=yaw_rad, xy_m=xy_m)
         self.thermal.reset()
         self.motors.set_temperatures(self.thermal.temperature_c)

@@ -86,6 +86,11 @@ class ServoSensing:
         self._noise = BlockDraws(self._draw_noise).next
         """The next reading's noise, one integer per servo."""
 
+    def reseed(self, rng: np.random.Generator) -> None:
+        """Draw the noise from ``rng`` from now on (what a fresh :class:`ServoSensing` would draw)."""
+        self.rng = rng
+        self._noise = BlockDraws(self._draw_noise).next
+
     def _draw_noise(self, readings: int) -> list[list[int]]:
         n = self.noise_ticks
         noise: list[list[int]] = self.rng.integers(-n, n + 1, size=(readings, len(n))).tolist()
