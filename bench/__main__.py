@@ -152,8 +152,9 @@ def tables(sections: list[Section]) -> list[str]:
     return lines + (["", *notes] if notes else [])
 
 
-def report(sections: list[Section], quick: bool, total_s: float) -> str:
-    command = "make bench-quick" if quick else "make bench"
+def report(sections: list[Section], quick: bool, total_s: float, command: str | None = None) -> str:
+    """The Markdown report; ``command`` is what regenerates it (default: the whole suite's make target)."""
+    command = command or ("make bench-quick" if quick else "make bench")
     title = f"# Benchmark results ({command}{': short runs, rough figures' if quick else ''})"
     head = [title, "", f"Total {total_s / 60:.1f} min. Regenerate with `{command}`.", ""]
     head += [f"- **{key}**: {value}" for key, value in machine()]
@@ -182,7 +183,11 @@ def main() -> int:
             sections += run_with_daemon_memory(name, args.quick)
         else:
             sections.append(run_module(name, args.quick))
-    text = report(sections, args.quick, time.perf_counter() - started)
+    command = None
+    if args.only is not None:  # a subset: the file says so, and how to regenerate just it
+        out = f" --out {args.out}" if args.out is not None else ""
+        command = f"python -m bench{' --quick' if args.quick else ''} --only {args.only}{out}"
+    text = report(sections, args.quick, time.perf_counter() - started, command)
     print(text)
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
