@@ -18,9 +18,10 @@ from tests.support.emulator_process import EmulatorProcess, run_cli, run_on_emul
 
 
 def hil(
-    tmp_path: Path, fault: str, duration_s: float = 3.0, config: Path | None = None
+    tmp_path: Path, fault: str, duration_s: float = 3.0, config: Path | None = None, *more_faults: str
 ) -> tuple[Any, dict[str, Any], dict[str, Any] | None]:
-    with EmulatorProcess(tmp_path, "--physics", "--fault", fault) as emulator:
+    faults = [arg for spec in (fault, *more_faults) for arg in ("--fault", spec)]
+    with EmulatorProcess(tmp_path, "--physics", *faults) as emulator:
         out = tmp_path / "run.json"
         extra = ("--config", str(config)) if config is not None else ()
         done = run_on_emulator(emulator.link, "--duration", str(duration_s), "--json", str(out), *extra)
@@ -51,7 +52,7 @@ STOPS = {
         "silence:3@1.0",
         ("servo 3 (RF_protraction", "no reply for {over} ticks in a row (budget {budget})"),
     ),
-    "replies delayed past the timeout count as stale": ("delay:20:5@1.0", ("servo 5 (LH_protraction", "no reply")),
+    "replies delayed past the timeout count as stale": ("delay:20:5@1.0", ("5 (LH_protraction", "no reply")),
     "an XL-320 alarm, by name": ("alarm:4@1.0:overload", ("servo 4 (RF_elevation, XL-320)", "overload")),
     "an AX-12A alarm, in its error byte": ("alarm:10@1.0:overheating", ("servo 10 (spine, AX-12A)", "overheating")),
     "a voltage sag below the limit": ("sag:5.5@1.0", ("input voltage",)),
@@ -68,6 +69,16 @@ def test_a_fault_while_walking_stops_the_robot_with_one_clear_line(
     lines = [text.format(budget=budget, over=budget + 1) for text in says]
     assert all(text in done.stderr for text in lines), done.stderr
     assert_safe_stop(journal)  # it still hears the bus: the torque-off reached it too
+
+
+def test_servos_silent_past_the_budget_in_the_same_tick_are_all_named(tmp_path: Path, calibration: Calibration) -> None:
+    budget = calibration.robot.dynamixel.stale_budget_ticks
+    done, journal, _ = hil(tmp_path, "silence:3@1.0", 3.0, None, "silence:4@1.0")
+    assert done.returncode == 3, done.stderr
+    named = "servos 3 (RF_protraction, XL-320), 4 (RF_elevation, XL-320) on "
+    assert named in done.stderr, done.stderr
+    assert f"gave no reply for {budget + 1} ticks in a row (budget {budget})" in done.stderr, done.stderr
+    assert_safe_stop(journal)
 
 
 def test_a_brown_out_is_named_and_the_rest_of_the_robot_stops(tmp_path: Path, hil_edit: EditFn) -> None:

@@ -218,12 +218,21 @@ class DynamixelBackend(Backend):
         self._stale_run = np.where(stale, self._stale_run + 1, 0)
         self.stale_reads += stale
         np.maximum(self.longest_stale_run, self._stale_run, out=self.longest_stale_run)
-        worst = int(np.argmax(self._stale_run))
-        if armed and self._stale_run[worst] > self.config.stale_budget_ticks:
-            link = self.links[worst]
+        budget = self.config.stale_budget_ticks
+        over = np.flatnonzero(self._stale_run > budget) if armed else np.empty(0, dtype=np.intp)
+        if len(over) == 1:
+            link = self.links[int(over[0])]
             raise BackendError(
-                f"{link.label()} gave no reply for {self._stale_run[worst]} ticks in a row "
-                f"(budget {self.config.stale_budget_ticks}) — check its cable and power"
+                f"{link.label()} gave no reply for {self._stale_run[int(over[0])]} ticks in a row "
+                f"(budget {budget}) — check its cable and power"
+            )
+        if len(over) > 1:  # in the same tick: name every one
+            links = [self.links[int(i)] for i in over]
+            ports = ", ".join(dict.fromkeys(link.bus.port_name for link in links))
+            names = ", ".join(f"{link.servo_id} ({link.joint.name}, {link.joint.servo.name})" for link in links)
+            raise BackendError(
+                f"servos {names} on {ports} gave no reply for {int(self._stale_run[over].max())} ticks in a row "
+                f"(budget {budget}) — check their cables and power"
             )
         self._tick += 1
         return SensorFrame(
