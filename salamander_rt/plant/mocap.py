@@ -96,9 +96,8 @@ class MotiveStream:
         self.params = params
         self.start_s = start_s
         jitter, noise, dropouts = np.random.SeedSequence(seed).spawn(3)
-        self._jitter_rng = np.random.default_rng(jitter)
-        self._noise_rng = np.random.default_rng(noise)
-        jitter_rng, noise_rng, j, sigma = self._jitter_rng, self._noise_rng, params.jitter_frames, params.noise_m
+        jitter_rng, noise_rng = np.random.default_rng(jitter), np.random.default_rng(noise)
+        j, sigma = params.jitter_frames, params.noise_m
         # a frame's draws, in frame order; a block at a time (the same values as one draw per frame)
         self._jitter: Callable[[], float] = BlockDraws(lambda n: jitter_rng.uniform(-j, j, n).tolist()).next
         noise_draws: BlockDraws[list[float]] = BlockDraws(lambda n: noise_rng.normal(0.0, sigma, (n, 3)).tolist())

@@ -41,12 +41,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from salamander_rt.plant.draws import BlockDraws
-from salamander_rt.servos.specs import POSITION_TICKS
 from salamander_rt.servos.units import (
     TickEncoder,
     clip_ticks,
     load_estimate_to_raw,
-    rad_to_ticks,
     speed_rad_s_to_raw,
     voltage_v_to_raw,
 )
@@ -79,17 +77,16 @@ class ServoSensing:
             raise ValueError("sign, zero_offset_rad and noise_ticks must have one entry per servo")
         if np.any(self.noise_ticks < 0):
             raise ValueError(f"noise_ticks must be ≥ 0, got {self.noise_ticks.tolist()}")
-        self.rng = rng
         self._noisy = bool(np.any(self.noise_ticks > 0))
         self._sign_list = [float(s) for s in self.sign]
         self._encoder = TickEncoder(self.sign, self.zero_offset_rad)
-        self._noise = BlockDraws(self._draw_noise).next
-        """The next reading's noise, one integer per servo."""
+        self.reseed(rng)
 
     def reseed(self, rng: np.random.Generator) -> None:
         """Draw the noise from ``rng`` from now on (what a fresh :class:`ServoSensing` would draw)."""
         self.rng = rng
         self._noise = BlockDraws(self._draw_noise).next
+        """The next reading's noise, one integer per servo."""
 
     def _draw_noise(self, readings: int) -> list[list[int]]:
         n = self.noise_ticks
@@ -97,15 +94,13 @@ class ServoSensing:
         return noise
 
     def position_ticks(self, output_rad: ArrayLike) -> list[int]:
-        """Present Position (and the firmware's own reading) for the output angles (rad, joint frame)."""
-        ticks: list[int] = rad_to_ticks(output_rad, self.sign, self.zero_offset_rad).tolist()
-        if not self._noisy:
-            return ticks
-        top = POSITION_TICKS - 1
-        return [min(max(t + n, 0), top) for t, n in zip(ticks, self._noise(), strict=True)]
+        """Present Position (and the firmware's own reading) for the output angles (rad, joint frame):
+        :meth:`firmware_ticks` of any array-like."""
+        return self.firmware_ticks(np.asarray(output_rad, dtype=np.float64).reshape(-1).tolist())
 
     def firmware_ticks(self, output_rad: Sequence[float]) -> list[int]:
-        """:meth:`position_ticks` on plain floats (the firmware's reading at every physics step)."""
+        """The reading on plain floats (the firmware's, at every physics step): the nearest tick plus the
+        noise, then clipped to 0–1023."""
         ticks = self._encoder.unclipped(output_rad)
         if self._noisy:
             ticks = [t + n for t, n in zip(ticks, self._noise(), strict=True)]

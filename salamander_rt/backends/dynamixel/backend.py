@@ -221,9 +221,9 @@ class DynamixelBackend(Backend):
         budget = self.config.stale_budget_ticks
         over = np.flatnonzero(self._stale_run > budget) if armed else np.empty(0, dtype=np.intp)
         if len(over) == 1:
-            link = self.links[int(over[0])]
+            i = int(over[0])
             raise BackendError(
-                f"{link.label()} gave no reply for {self._stale_run[int(over[0])]} ticks in a row "
+                f"{self.links[i].label()} gave no reply for {self._stale_run[i]} ticks in a row "
                 f"(budget {budget}) — check its cable and power"
             )
         if len(over) > 1:  # in the same tick: name every one
